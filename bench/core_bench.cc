@@ -1,0 +1,156 @@
+// atcsim-bench-core: single-thread agent-steps per second of every env, including observation
+// and reward work, for M in {10, 15, 20, 100, 1000} and N in {2, 4, 8, 12}; beside it, in the same
+// run, a naive all-pairs kinematics loop (move + count pairs) as the floor to compare against.
+// Usage: atcsim-bench-core [--seconds 0.3] [--envs SA,PA,...] [--aircraft 10,15,20,100,1000]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <sstream>
+#include <vector>
+
+#include "server/core/rng.h"
+#include "server/env/env.h"
+#include "server/tools/run_episode.h"
+
+namespace atcsim {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+// Keeps the density of M = 20 in 120 NM for the large counts, which the default sector cannot
+// hold 10 NM apart.
+double SectorFor(int m) { return m <= 20 ? 120.0 : 120.0 * std::sqrt(m / 20.0); }
+
+// The naive floor: constant-velocity motion plus an all-pairs separation check per step.
+double NaiveAircraftStepsPerSecond(int m, double budget_s) {
+  Rng rng(1);
+  std::vector<double> x(m), y(m), vx(m), vy(m);
+  const double side = SectorFor(m);
+  for (int i = 0; i < m; ++i) {
+    x[i] = rng.Uniform(0, side);
+    y[i] = rng.Uniform(0, side);
+    const double h = rng.Uniform(0, 2 * M_PI);
+    vx[i] = 450 * std::sin(h) / 720.0;
+    vy[i] = 450 * std::cos(h) / 720.0;
+  }
+  long long steps = 0;
+  volatile long long sink = 0;  // the counts must be computed
+  const auto t0 = Clock::now();
+  double elapsed = 0;
+  while (elapsed < budget_s) {
+    for (int rep = 0; rep < 64; ++rep) {
+      for (int i = 0; i < m; ++i) {
+        x[i] += vx[i];
+        y[i] += vy[i];
+      }
+      int count = 0;
+      for (int i = 0; i < m; ++i) {
+        for (int j = i + 1; j < m; ++j) {
+          const double dx = x[i] - x[j], dy = y[i] - y[j];
+          count += dx * dx + dy * dy < 25.0;
+        }
+      }
+      sink += count;
+      ++steps;
+      // Keep the compiler from collapsing steps: the positions escape to memory every step.
+      asm volatile("" : : "r"(x.data()), "r"(y.data()) : "memory");
+    }
+    elapsed = Seconds(t0, Clock::now());
+  }
+  return static_cast<double>(steps) * m / elapsed;
+}
+
+double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budget_s) {
+  EnvConfig c;
+  MakeEnvConfig(name, &c);
+  c.scenario.num_aircraft = m;
+  c.scenario.sector_size_nm = SectorFor(m);
+  c.num_neighbours = n;
+  std::unique_ptr<Env> env;
+  Status s = Env::Create(c, &env);
+  if (!s.ok()) {
+    std::fprintf(stderr, "%s\n", s.ToString().c_str());
+    return 0;
+  }
+  OwnedBuffers b(env->spec());
+  // Pre-drawn random actions: the policy is not what is measured.
+  Rng rng(2);
+  const int per_step = m * env->spec().action_dim;
+  std::vector<float> actions(static_cast<size_t>(per_step) * 64);
+  for (float& a : actions) a = static_cast<float>(rng.Uniform(-1, 1));
+  uint64_t seed = 0;
+  env->Reset(seed++, b.view());
+  long long agent_steps = 0, k = 0;
+  const auto t0 = Clock::now();
+  double elapsed = 0;
+  while (elapsed < budget_s) {
+    for (int rep = 0; rep < 16; ++rep, ++k) {
+      if (env->episode_over()) env->Reset(seed++, b.view());
+      env->Step(actions.data() + (k % 64) * per_step, b.view());
+      for (int i = 0; i < m; ++i) agent_steps += b.active[i];
+    }
+    elapsed = Seconds(t0, Clock::now());
+  }
+  return agent_steps / elapsed;
+}
+
+std::vector<std::string> SplitList(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) out.push_back(item);
+  return out;
+}
+
+int Main(int argc, char** argv) {
+  double budget = 0.3;
+  std::vector<std::string> envs = EnvNames();
+  std::vector<int> counts = {10, 15, 20, 100, 1000};
+  const std::vector<int> neighbours = {2, 4, 8, 12};
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--seconds")) {
+      budget = std::atof(argv[i + 1]);
+    } else if (!std::strcmp(argv[i], "--envs")) {
+      envs = SplitList(argv[i + 1]);
+    } else if (!std::strcmp(argv[i], "--aircraft")) {
+      counts.clear();
+      for (const std::string& v : SplitList(argv[i + 1])) counts.push_back(std::atoi(v.c_str()));
+    } else {
+      std::fprintf(stderr, "unknown flag %s\n", argv[i]);
+      return 2;
+    }
+  }
+  std::printf("atcsim-bench-core: one thread, %.2f s per cell; agent-steps/s (millions)\n", budget);
+  std::printf("M > 20 use a sector of side 120*sqrt(M/20) NM (the density of M = 20).\n\n");
+  std::printf("naive all-pairs kinematics floor (aircraft-steps/s, millions):\n");
+  std::vector<double> naive;
+  for (int m : counts) {
+    naive.push_back(NaiveAircraftStepsPerSecond(m, budget));
+    std::printf("  M=%-5d %8.2f\n", m, naive.back() / 1e6);
+  }
+  std::printf("\n%-5s %-6s", "env", "M");
+  for (int n : neighbours) std::printf("   N=%-3d  (x naive)", n);
+  std::printf("\n");
+  for (const std::string& name : envs) {
+    for (size_t mi = 0; mi < counts.size(); ++mi) {
+      std::printf("%-5s %-6d", name.c_str(), counts[mi]);
+      for (int n : neighbours) {
+        const double rate = EnvAgentStepsPerSecond(name, counts[mi], n, budget);
+        std::printf(" %8.2f (%5.2fx)   ", rate / 1e6, rate / naive[mi]);
+      }
+      std::printf("\n");
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace atcsim
+
+int main(int argc, char** argv) { return atcsim::Main(argc, argv); }

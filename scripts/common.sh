@@ -1,0 +1,39 @@
+# Shared by the project's scripts: paths, package installation and the C++ build.
+# Sourced, not run.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BUILD_DIR="${ATCSIM_BUILD_DIR:-$ROOT/build}"
+VENV="${ATCSIM_VENV:-$ROOT/.venv}"
+
+# Debian packages the build and tests need.
+DEB_PACKAGES=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-dev libprotobuf-dev
+  protobuf-compiler libeigen3-dev catch2 nlohmann-json3-dev libbenchmark-dev python3 python3-venv
+  python3-pip clang-format)
+
+log() { printf '\n==> %s\n' "$*"; }
+
+as_root() {
+  if [ "$(id -u)" -eq 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo "$@"; else
+    echo "need root (or sudo) to run: $*" >&2; return 1; fi
+}
+
+install_debian_packages() {
+  local missing=()
+  for p in "${DEB_PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ "${#missing[@]}" -gt 0 ]; then
+    log "installing Debian packages: ${missing[*]}"
+    as_root apt-get update -qq
+    as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+      "${missing[@]}"
+  fi
+}
+
+build_cpp() {
+  local build_type="${1:-Release}" dir="${2:-$BUILD_DIR}"
+  log "building C++ ($build_type) in $dir"
+  cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" >/dev/null
+  cmake --build "$dir" -j "$(nproc)"
+}

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Runs every test: installs what is missing, builds, runs the Catch2 suite, and checks that a
+# Debug and a Release build produce the same bits.
+source "$(dirname "$0")/common.sh"
+"$ROOT/scripts/setup.sh"
+
+log "C++ tests (ctest)"
+ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"
+
+log "determinism across build types (Release vs Debug digests)"
+cmake -S "$ROOT" -B "$BUILD_DIR-debug" -G Ninja -DCMAKE_BUILD_TYPE=Debug >/dev/null
+cmake --build "$BUILD_DIR-debug" --target atcsim-digest -j "$(nproc)" >/dev/null
+release="$("$BUILD_DIR/atcsim-digest")"
+debug="$("$BUILD_DIR-debug/atcsim-digest")"
+echo "$release"
+if [ "$release" != "$debug" ]; then
+  echo "Release and Debug digests differ:" >&2
+  diff <(echo "$release") <(echo "$debug") >&2 || true
+  exit 1
+fi
+echo "Release and Debug digests match"
+
+log "formatting (clang-format --dry-run)"
+mapfile -t sources < <(cd "$ROOT" && git ls-files '*.cc' '*.h' 2>/dev/null || true)
+if [ "${#sources[@]}" -gt 0 ]; then
+  (cd "$ROOT" && clang-format --dry-run -Werror "${sources[@]}")
+fi
+echo "all checks passed"

@@ -1,0 +1,160 @@
+#include "server/core/simulator.h"
+
+#include <cmath>
+
+#include "server/core/det_math.h"
+
+namespace atcsim {
+
+Status ValidateSimConfig(const SimConfig& c) {
+  if (!std::isfinite(c.substep_s) || c.substep_s <= 0) {
+    return InvalidField("substep_s", c.substep_s, "must be finite and > 0");
+  }
+  if (!std::isfinite(c.separation_nm) || c.separation_nm <= 0) {
+    return InvalidField("separation_nm", c.separation_nm, "must be finite and > 0");
+  }
+  if (!std::isfinite(c.exit_radius_nm) || c.exit_radius_nm <= 0) {
+    return InvalidField("exit_radius_nm", c.exit_radius_nm, "must be finite and > 0");
+  }
+  return Status::Ok();
+}
+
+Status Simulator::Reset(const Scenario& s) {
+  ATCSIM_RETURN_IF_ERROR(ValidateSimConfig(config_));
+  ATCSIM_RETURN_IF_ERROR(ValidateScenario(s, config_.exit_radius_nm));
+  const int n = static_cast<int>(s.aircraft.size());
+  for (Eigen::ArrayXd* a : {&x_, &y_, &exit_x_, &exit_y_, &speed_kt_, &vx_, &vy_, &heading_deg_,
+                            &heading_sin_, &heading_cos_, &flown_, &straight_, &moving_}) {
+    a->resize(n);
+  }
+  present_.assign(n, 1);
+  in_intrusion_.assign(n, 0);
+  actions_.assign(n, 0);
+  present_list_.resize(n);
+  for (int i = 0; i < n; ++i) {
+    const AircraftStart& a = s.aircraft[i];
+    x_[i] = a.x;
+    y_[i] = a.y;
+    exit_x_[i] = a.exit_x;
+    exit_y_[i] = a.exit_y;
+    speed_kt_[i] = a.speed_kt;
+    heading_deg_[i] = detmath::BearingDeg(a.exit_x - a.x, a.exit_y - a.y);
+    detmath::SinCosDeg(heading_deg_[i], &heading_sin_[i], &heading_cos_[i]);
+    vx_[i] = a.speed_kt * heading_sin_[i];
+    vy_[i] = a.speed_kt * heading_cos_[i];
+    flown_[i] = 0;
+    straight_[i] =
+        std::sqrt((a.exit_x - a.x) * (a.exit_x - a.x) + (a.exit_y - a.y) * (a.exit_y - a.y));
+    moving_[i] = 1.0;
+    present_list_[i] = i;
+  }
+  time_s_ = 0;
+  substeps_ = 0;
+  last_intrusions_ = 0;
+  total_intrusions_ = 0;
+  return Status::Ok();
+}
+
+void Simulator::Turn(int i, double degrees) {
+  double h = std::fmod(heading_deg_[i] + degrees, 360.0);
+  if (h < 0) h += 360.0;
+  heading_deg_[i] = h;
+  detmath::SinCosDeg(h, &heading_sin_[i], &heading_cos_[i]);
+  vx_[i] = speed_kt_[i] * heading_sin_[i];
+  vy_[i] = speed_kt_[i] * heading_cos_[i];
+  ++actions_[i];
+}
+
+int Simulator::Advance() {
+  const double hours = config_.substep_s / 3600.0;
+  x_ += vx_ * hours * moving_;
+  y_ += vy_ * hours * moving_;
+  flown_ += speed_kt_ * hours * moving_;
+  time_s_ += config_.substep_s;
+  ++substeps_;
+  const double r2 = config_.exit_radius_nm * config_.exit_radius_nm;
+  size_t kept = 0;
+  for (int i : present_list_) {
+    const double dx = exit_x_[i] - x_[i], dy = exit_y_[i] - y_[i];
+    if (dx * dx + dy * dy <= r2) {
+      present_[i] = 0;
+      moving_[i] = 0.0;
+    } else {
+      present_list_[kept++] = i;
+    }
+  }
+  present_list_.resize(kept);
+  CountIntrusions();
+  return last_intrusions_;
+}
+
+void Simulator::CountIntrusions() {
+  const double s2 = config_.separation_nm * config_.separation_nm;
+  std::fill(in_intrusion_.begin(), in_intrusion_.end(), 0);
+  int count = 0;
+  const int p = static_cast<int>(present_list_.size());
+  for (int a = 0; a < p; ++a) {
+    const int i = present_list_[a];
+    const double xi = x_[i], yi = y_[i];
+    for (int b = a + 1; b < p; ++b) {
+      const int j = present_list_[b];
+      const double dx = x_[j] - xi, dy = y_[j] - yi;
+      if (dx * dx + dy * dy < s2) {
+        ++count;
+        in_intrusion_[i] = 1;
+        in_intrusion_[j] = 1;
+      }
+    }
+  }
+  last_intrusions_ = count;
+  total_intrusions_ += count;
+}
+
+int Simulator::CountIntrusionsBruteForce() const {
+  int count = 0;
+  for (int i = 0; i < num_aircraft(); ++i) {
+    for (int j = i + 1; j < num_aircraft(); ++j) {
+      if (!present(i) || !present(j)) continue;
+      if (std::hypot(x_[i] - x_[j], y_[i] - y_[j]) < config_.separation_nm) ++count;
+    }
+  }
+  return count;
+}
+
+double Simulator::DistanceToExit(int i) const {
+  const double dx = exit_x_[i] - x_[i], dy = exit_y_[i] - y_[i];
+  return std::sqrt(dx * dx + dy * dy);
+}
+
+void Simulator::DriftSinCos(int i, double* s, double* c) const {
+  const double dx = exit_x_[i] - x_[i], dy = exit_y_[i] - y_[i];
+  const double d = std::sqrt(dx * dx + dy * dy);
+  if (d == 0.0) {
+    *s = 0.0;
+    *c = 1.0;
+    return;
+  }
+  // Unit vector to the exit is (sin b, cos b); sin(b - h) and cos(b - h) by the angle-difference
+  // identities.
+  const double sb = dx / d, cb = dy / d;
+  *s = sb * heading_cos_[i] - cb * heading_sin_[i];
+  *c = cb * heading_cos_[i] + sb * heading_sin_[i];
+}
+
+double Simulator::DriftDeg(int i) const {
+  double s, c;
+  DriftSinCos(i, &s, &c);
+  return detmath::Atan2(s, c) * detmath::kRadToDeg;
+}
+
+double Simulator::DistanceOverhead() const {
+  double flown = 0, minimum = 0;
+  for (int i = 0; i < num_aircraft(); ++i) {
+    flown += flown_[i];
+    if (present(i)) flown += std::max(0.0, DistanceToExit(i) - config_.exit_radius_nm);
+    minimum += std::max(0.0, straight_[i] - config_.exit_radius_nm);
+  }
+  return minimum > 0 ? flown / minimum - 1.0 : 0.0;
+}
+
+}  // namespace atcsim

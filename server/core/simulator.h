@@ -1,0 +1,111 @@
+// The ATC simulator of paper §2.1: aircraft at one flight level flying straight lines at constant
+// speed, instant turns, removal within the exit radius, and intrusion counting per sub-step.
+#ifndef ATCSIM_SERVER_CORE_SIMULATOR_H_
+#define ATCSIM_SERVER_CORE_SIMULATOR_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+#include "server/core/scenario.h"
+#include "server/core/status.h"
+
+namespace atcsim {
+
+// Read-only physical parameters of the simulation.
+struct SimConfig {
+  double substep_s = 5.0;       // one kinematic update; intrusions are counted once per sub-step
+  double separation_nm = 5.0;   // a present pair closer than this is an intrusion
+  double exit_radius_nm = 5.0;  // an aircraft within this distance of its exit point is removed
+};
+
+// Checks every field; the error names the field and its value.
+Status ValidateSimConfig(const SimConfig& config);
+
+// Mutable simulation state for one episode. Aircraft keep their index (slot) for the whole
+// episode; removed aircraft stay in the arrays with present(i) == false and do not move.
+class Simulator {
+ public:
+  // Creates an empty simulator; call Reset before anything else.
+  explicit Simulator(const SimConfig& config) : config_(config) {}
+
+  // Loads a scenario: every aircraft present, heading straight to its exit, time 0.
+  Status Reset(const Scenario& scenario);
+
+  // Adds `degrees` (clockwise positive) to aircraft i's heading and counts one executed action.
+  void Turn(int i, double degrees);
+
+  // Moves every present aircraft for one sub-step, removes those that reached their exit, then
+  // counts intrusions among the aircraft still present. Returns that sub-step's intrusion count.
+  int Advance();
+
+  // Number of aircraft slots in the scenario.
+  int num_aircraft() const { return static_cast<int>(x_.size()); }
+  // Number of aircraft still present.
+  int num_present() const { return static_cast<int>(present_list_.size()); }
+  // Slots of the present aircraft, ascending.
+  const std::vector<int>& present_list() const { return present_list_; }
+  // Whether aircraft i is still in the simulation.
+  bool present(int i) const { return present_[i] != 0; }
+  // Whether aircraft i was part of an intrusion in the last sub-step.
+  bool in_intrusion(int i) const { return in_intrusion_[i] != 0; }
+  // Simulated seconds since reset.
+  double time_s() const { return time_s_; }
+  // Sub-steps since reset.
+  int64_t substeps() const { return substeps_; }
+
+  // Position (NM, x east, y north).
+  double x(int i) const { return x_[i]; }
+  double y(int i) const { return y_[i]; }
+  // Exit point (NM).
+  double exit_x(int i) const { return exit_x_[i]; }
+  double exit_y(int i) const { return exit_y_[i]; }
+  // Heading in degrees clockwise from north, in [0, 360), and its sine and cosine.
+  double heading_deg(int i) const { return heading_deg_[i]; }
+  double heading_sin(int i) const { return heading_sin_[i]; }
+  double heading_cos(int i) const { return heading_cos_[i]; }
+  // Ground speed (kt) and velocity components (kt, east and north).
+  double speed_kt(int i) const { return speed_kt_[i]; }
+  double vx_kt(int i) const { return vx_[i]; }
+  double vy_kt(int i) const { return vy_[i]; }
+  // Straight-line distance from aircraft i to its exit point (NM).
+  double DistanceToExit(int i) const;
+  // Bearing to the exit minus heading, in degrees, in [-180, 180].
+  double DriftDeg(int i) const;
+  // sin and cos of the drift, from the unit vectors (no angle is formed).
+  void DriftSinCos(int i, double* s, double* c) const;
+
+  // Intrusions over the whole episode (pair x sub-step).
+  int64_t total_intrusions() const { return total_intrusions_; }
+  // Executed actions per aircraft.
+  const std::vector<int32_t>& actions_per_aircraft() const { return actions_; }
+  // Distance flown by aircraft i so far (NM).
+  double distance_flown(int i) const { return flown_[i]; }
+  // Σ flown / Σ (straight start-exit distance − exit radius) − 1; an aircraft still present adds
+  // its remaining straight distance beyond the exit radius.
+  double DistanceOverhead() const;
+  // Counts present pairs closer than the separation by brute force (a reference for tests).
+  int CountIntrusionsBruteForce() const;
+
+  // The parameters in use.
+  const SimConfig& config() const { return config_; }
+
+ private:
+  void CountIntrusions();
+
+  SimConfig config_;
+  Eigen::ArrayXd x_, y_, exit_x_, exit_y_, speed_kt_, vx_, vy_;
+  Eigen::ArrayXd heading_deg_, heading_sin_, heading_cos_;
+  Eigen::ArrayXd flown_, straight_, moving_;  // moving_: 1.0 for present aircraft, else 0.0
+  std::vector<uint8_t> present_, in_intrusion_;
+  std::vector<int> present_list_;
+  std::vector<int32_t> actions_;
+  double time_s_ = 0;
+  int64_t substeps_ = 0;
+  int last_intrusions_ = 0;
+  int64_t total_intrusions_ = 0;
+};
+
+}  // namespace atcsim
+
+#endif  // ATCSIM_SERVER_CORE_SIMULATOR_H_

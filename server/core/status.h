@@ -1,0 +1,91 @@
+// Status values returned by every fallible core, env and pool call. The core never throws across
+// threads: errors travel as a code plus a message naming the field and the value that was wrong.
+#ifndef ATCSIM_SERVER_CORE_STATUS_H_
+#define ATCSIM_SERVER_CORE_STATUS_H_
+
+#include <sstream>
+#include <string>
+#include <utility>
+
+namespace atcsim {
+
+// Error categories; the numeric values are part of the wire protocol (atcsim.v1.StatusCode).
+enum class StatusCode : int {
+  kOk = 0,
+  kInvalidArgument = 1,     // a request or configuration field holds a bad value
+  kNotFound = 2,            // an unknown pool, env or env name
+  kFailedPrecondition = 3,  // a valid request in the wrong state (e.g. step before reset)
+  kResourceExhausted = 4,   // over a configured cap or size limit
+  kUnavailable = 5,         // the generator could not meet the requested density
+  kInternal = 6,            // a bug: should never be seen
+  kProtocol = 7,            // undecodable bytes, wrong protocol version, unknown message
+};
+
+// Returns the stable upper-case name of a code, e.g. "INVALID_ARGUMENT".
+const char* StatusCodeName(StatusCode code);
+
+// A success flag or an error code with a human-readable message.
+class Status {
+ public:
+  // Constructs an OK status.
+  Status() = default;
+  // Constructs a status with the given code and message.
+  Status(StatusCode code, std::string message) : code_(code), message_(std::move(message)) {}
+
+  // Returns an OK status.
+  static Status Ok() { return Status(); }
+
+  // True when the status carries no error.
+  bool ok() const { return code_ == StatusCode::kOk; }
+  // The error category.
+  StatusCode code() const { return code_; }
+  // The message; empty when ok().
+  const std::string& message() const { return message_; }
+  // "CODE: message", for logs.
+  std::string ToString() const { return std::string(StatusCodeName(code_)) + ": " + message_; }
+
+ private:
+  StatusCode code_ = StatusCode::kOk;
+  std::string message_;
+};
+
+// Builds an INVALID_ARGUMENT status that names a field and its offending value.
+template <typename T>
+Status InvalidField(const std::string& field, const T& value, const std::string& why) {
+  std::ostringstream os;
+  os << field << "=" << value << ": " << why;
+  return Status(StatusCode::kInvalidArgument, os.str());
+}
+
+inline const char* StatusCodeName(StatusCode code) {
+  switch (code) {
+    case StatusCode::kOk:
+      return "OK";
+    case StatusCode::kInvalidArgument:
+      return "INVALID_ARGUMENT";
+    case StatusCode::kNotFound:
+      return "NOT_FOUND";
+    case StatusCode::kFailedPrecondition:
+      return "FAILED_PRECONDITION";
+    case StatusCode::kResourceExhausted:
+      return "RESOURCE_EXHAUSTED";
+    case StatusCode::kUnavailable:
+      return "UNAVAILABLE";
+    case StatusCode::kInternal:
+      return "INTERNAL";
+    case StatusCode::kProtocol:
+      return "PROTOCOL";
+  }
+  return "UNKNOWN";
+}
+
+}  // namespace atcsim
+
+// Evaluates an expression returning Status and returns it from the caller when it is an error.
+#define ATCSIM_RETURN_IF_ERROR(expr)                 \
+  do {                                               \
+    ::atcsim::Status _atcsim_status = (expr);        \
+    if (!_atcsim_status.ok()) return _atcsim_status; \
+  } while (0)
+
+#endif  // ATCSIM_SERVER_CORE_STATUS_H_

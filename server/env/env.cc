@@ -1,0 +1,146 @@
+#include "server/env/env.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "server/env/priority_filter.h"
+
+namespace atcsim {
+
+Env::Env(const EnvConfig& config)
+    : config_(config),
+      spec_(MakeEnvSpec(config)),
+      sim_(config.sim),
+      observer_(config),
+      was_present_(config.scenario.num_aircraft, 0),
+      chosen_(std::max(1, config.priority_k)) {}
+
+Status Env::Create(const EnvConfig& config, std::unique_ptr<Env>* out) {
+  ATCSIM_RETURN_IF_ERROR(ValidateEnvConfig(config));
+  out->reset(new Env(config));
+  return Status::Ok();
+}
+
+Status Env::Reset(uint64_t seed, const StepBuffers& out) {
+  Scenario scenario;
+  ATCSIM_RETURN_IF_ERROR(GenerateScenario(config_.scenario, seed, &scenario));
+  return ResetToScenario(scenario, out);
+}
+
+Status Env::ResetToScenario(const Scenario& scenario, const StepBuffers& out) {
+  if (static_cast<int>(scenario.aircraft.size()) != spec_.num_agents) {
+    return InvalidField("scenario.aircraft.size", scenario.aircraft.size(),
+                        "must equal the env's num_aircraft " + std::to_string(spec_.num_agents));
+  }
+  ATCSIM_RETURN_IF_ERROR(sim_.Reset(scenario));
+  scenario_ = scenario;
+  started_ = true;
+  episode_over_ = false;
+  metrics_ = EpisodeMetrics{};
+  metrics_.seed = scenario.seed;
+  metrics_.num_aircraft = spec_.num_agents;
+  metrics_.actions_per_aircraft.assign(spec_.num_agents, 0);
+  last_executed_.clear();
+  last_terms_ = RewardTerms{};
+  std::fill(was_present_.begin(), was_present_.end(), 1);
+  drift_.Update(sim_, was_present_.data());
+  observer_.Build(sim_, drift_, was_present_.data(), out.obs);
+  std::fill(out.reward, out.reward + spec_.num_agents, 0.0f);
+  std::fill(out.terminated, out.terminated + spec_.num_agents, 0);
+  std::fill(out.truncated, out.truncated + spec_.num_agents, 0);
+  std::fill(out.active, out.active + spec_.num_agents, 1);
+  return Status::Ok();
+}
+
+Status Env::ValidateActions(const float* actions) const {
+  const int n = spec_.num_agents * spec_.action_dim;
+  for (int k = 0; k < n; ++k) {
+    const float v = actions[k];
+    if (!std::isfinite(v) || v < spec_.action_low || v > spec_.action_high) {
+      const int agent = k / spec_.action_dim;
+      return InvalidField(
+          "actions[" + std::to_string(agent) + "]." + spec_.action_names[k % spec_.action_dim], v,
+          "must be finite and within [-1, 1]");
+    }
+  }
+  return Status::Ok();
+}
+
+void Env::ExecuteTurn(int slot, float action, StepEvents* events) {
+  const double degrees = static_cast<double>(action) * config_.max_turn_deg;
+  const double magnitude = std::fabs(degrees);
+  if (!(magnitude > 0.0) || magnitude < config_.min_turn_deg) return;
+  sim_.Turn(slot, degrees);
+  ++events->executed_turns;
+  events->turn_size_sum += magnitude / config_.max_turn_deg;
+  last_executed_.push_back(slot);
+}
+
+Status Env::Step(const float* actions, const StepBuffers& out) {
+  if (!started_) return Status(StatusCode::kFailedPrecondition, "step before reset");
+  if (episode_over_) {
+    return Status(StatusCode::kFailedPrecondition, "the episode has ended; reset first");
+  }
+  ATCSIM_RETURN_IF_ERROR(ValidateActions(actions));
+  const int m = spec_.num_agents;
+  for (int i = 0; i < m; ++i) was_present_[i] = sim_.present(i) ? 1 : 0;
+
+  StepEvents events;
+  last_executed_.clear();
+  if (config_.use_priority) {
+    for (int i = 0; i < m; ++i) {
+      if (was_present_[i] && actions[2 * i] > 0.0f) ++events.positive_priorities;
+    }
+    const int chosen =
+        PriorityFilterInto(actions, 2, was_present_.data(), m, config_.priority_k, chosen_.data());
+    for (int c = 0; c < chosen; ++c) ExecuteTurn(chosen_[c], actions[2 * chosen_[c] + 1], &events);
+  } else {
+    for (int i = 0; i < m; ++i) {
+      if (was_present_[i]) ExecuteTurn(i, actions[i], &events);
+    }
+  }
+
+  const int64_t total_substeps = std::lround(config_.max_time_s / config_.sim.substep_s);
+  const int64_t substeps =
+      std::min<int64_t>(config_.substeps_per_step(), total_substeps - sim_.substeps());
+  // Stop early once every aircraft has left, so PL20's clock matches four 5 s steps.
+  for (int64_t s = 0; s < substeps && sim_.num_present() > 0; ++s) {
+    events.intrusions += sim_.Advance();
+  }
+
+  drift_.Update(sim_, was_present_.data());  // was_present_ covers every present aircraft
+  last_terms_ = ComputeReward(config_.reward, sim_, drift_, events);
+  const float reward = static_cast<float>(last_terms_.total());
+  const bool all_exited = sim_.num_present() == 0;
+  const bool time_up = sim_.substeps() >= total_substeps;
+  const bool episode_terminated = all_exited;
+  const bool episode_truncated = !all_exited && time_up;
+
+  observer_.Build(sim_, drift_, was_present_.data(), out.obs);
+  const bool individual = config_.termination == TerminationMode::kIndividual;
+  for (int i = 0; i < m; ++i) {
+    const bool active = was_present_[i] != 0;
+    const bool present_now = sim_.present(i);
+    out.active[i] = active;
+    out.reward[i] = active ? reward : 0.0f;
+    const bool exited_now = active && !present_now;
+    out.terminated[i] = active && (individual ? exited_now : episode_terminated);
+    out.truncated[i] = active && present_now && episode_truncated;
+  }
+
+  metrics_.steps += 1;
+  metrics_.intrusions += events.intrusions;
+  metrics_.actions += events.executed_turns;
+  for (int slot : last_executed_) ++metrics_.actions_per_aircraft[slot];
+  metrics_.episode_return += reward;
+  metrics_.aircraft_exited = m - sim_.num_present();
+  metrics_.terminated = episode_terminated;
+  metrics_.truncated = episode_truncated;
+  episode_over_ = episode_terminated || episode_truncated;
+  // O(M) with a square root per aircraft: computed once, when the episode ends.
+  if (episode_over_) metrics_.distance_overhead = sim_.DistanceOverhead();
+  return Status::Ok();
+}
+
+}  // namespace atcsim

@@ -1,0 +1,104 @@
+// One environment instance: a simulator plus action decoding, the priority filter, observations,
+// the shared reward, terminations and episode metrics. The config and spec are read-only once
+// created; all mutable state lives in the simulator and the episode counters.
+#ifndef ATCSIM_SERVER_ENV_ENV_H_
+#define ATCSIM_SERVER_ENV_ENV_H_
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "server/core/scenario.h"
+#include "server/core/simulator.h"
+#include "server/core/status.h"
+#include "server/env/env_config.h"
+#include "server/env/observation.h"
+#include "server/env/reward.h"
+
+namespace atcsim {
+
+// Caller-owned output buffers for one env: obs [agents, obs_dim], the rest [agents].
+struct StepBuffers {
+  float* obs = nullptr;
+  float* reward = nullptr;
+  uint8_t* terminated = nullptr;
+  uint8_t* truncated = nullptr;
+  uint8_t* active = nullptr;  // 1 where the slot holds a transition this step
+};
+
+// Per finished (or running) episode.
+struct EpisodeMetrics {
+  uint64_t seed = 0;  // scenario seed
+  int num_aircraft = 0;
+  int64_t intrusions = 0;  // pair x 5 s sub-step
+  int64_t actions = 0;     // executed turns, all aircraft
+  std::vector<int32_t> actions_per_aircraft;
+  double distance_overhead = 0;  // Simulator::DistanceOverhead, set at episode end
+  int steps = 0;                 // env steps taken
+  int aircraft_exited = 0;
+  double episode_return = 0;  // sum of the shared reward
+  bool terminated = false;    // every aircraft exited
+  bool truncated = false;     // the time limit was reached first
+};
+
+// A single environment; not thread-safe, but distinct instances may run on distinct threads.
+class Env {
+ public:
+  // Validates the config and builds the env; fails naming the bad field.
+  static Status Create(const EnvConfig& config, std::unique_ptr<Env>* out);
+
+  // The config and the spec derived from it.
+  const EnvConfig& config() const { return config_; }
+  const EnvSpec& spec() const { return spec_; }
+
+  // Starts an episode on the scenario generated from `seed`; writes the first observation,
+  // zero rewards and flags, and active = 1 for every slot.
+  Status Reset(uint64_t seed, const StepBuffers& out);
+  // Starts an episode on a given scenario (replay, fixed sets); its size must match the spec.
+  Status ResetToScenario(const Scenario& scenario, const StepBuffers& out);
+
+  // Checks a joint action [agents, action_dim]: finite and within the bounds. Inactive slots are
+  // checked too, so a malformed batch is refused whole.
+  Status ValidateActions(const float* actions) const;
+
+  // Advances one step with the joint action. FAILED_PRECONDITION before Reset or after the
+  // episode ended; INVALID_ARGUMENT for a bad action (and then nothing changes).
+  Status Step(const float* actions, const StepBuffers& out);
+
+  // Whether the episode has ended (terminated or truncated).
+  bool episode_over() const { return episode_over_; }
+  // Whether Reset has been called.
+  bool started() const { return started_; }
+  // The running or just-finished episode's metrics.
+  const EpisodeMetrics& metrics() const { return metrics_; }
+  // The simulator, read-only.
+  const Simulator& sim() const { return sim_; }
+  // The scenario of the current episode.
+  const Scenario& scenario() const { return scenario_; }
+  // Slots whose turn executed in the last step, in execution order.
+  const std::vector<int>& last_executed() const { return last_executed_; }
+  // The last step's reward terms.
+  const RewardTerms& last_reward_terms() const { return last_terms_; }
+
+ private:
+  explicit Env(const EnvConfig& config);
+  void ExecuteTurn(int slot, float action, StepEvents* events);
+
+  const EnvConfig config_;
+  const EnvSpec spec_;
+  Simulator sim_;
+  ObservationBuilder observer_;
+  DriftCache drift_;
+  Scenario scenario_;
+  EpisodeMetrics metrics_;
+  RewardTerms last_terms_;
+  std::vector<uint8_t> was_present_;
+  std::vector<int> last_executed_;
+  std::vector<int> chosen_;
+  bool started_ = false;
+  bool episode_over_ = false;
+};
+
+}  // namespace atcsim
+
+#endif  // ATCSIM_SERVER_ENV_ENV_H_

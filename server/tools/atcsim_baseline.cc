@@ -1,0 +1,140 @@
+// atcsim-baseline: runs the no-action baseline over a named scenario set and prints the metrics
+// table (paper §2.3: "all the scenarios were also run without taking any action").
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "server/env/env.h"
+#include "server/tools/flags.h"
+#include "server/tools/run_episode.h"
+
+namespace atcsim {
+namespace {
+
+struct Moments {
+  double sum = 0, sum2 = 0;
+  int n = 0;
+  void Add(double v) {
+    sum += v;
+    sum2 += v * v;
+    ++n;
+  }
+  double mean() const { return n ? sum / n : 0; }
+  double stddev() const {
+    if (n < 2) return 0;
+    const double m = mean();
+    return std::sqrt(std::max(0.0, (sum2 - n * m * m) / (n - 1)));
+  }
+};
+
+int Fail(const Status& s) {
+  std::cerr << "atcsim-baseline: " << s.ToString() << "\n";
+  return 2;
+}
+
+int Main(int argc, char** argv) {
+  Flags flags(
+      "atcsim-baseline: no-action baseline over a named scenario set.\n"
+      "Usage: atcsim-baseline [--env SA] [--set test] [--aircraft 10,15,20] [--scenarios 1000]");
+  flags.Define("env", "SA", "environment: SA, PA, PL5, PL20 or RE");
+  flags.Define("set", "test", "scenario set: train, validation or test");
+  flags.Define("aircraft", "10,15,20", "comma-separated aircraft counts M");
+  flags.Define("scenarios", "1000", "scenarios per aircraft count (at most the set size)");
+  flags.Define("csv", "", "write per-scenario metrics to this CSV file");
+  flags.Define("export", "", "write the first scenario of the first count as JSON to this file");
+  flags.Define("replay", "", "run the no-action policy on this scenario JSON file instead");
+  std::string error;
+  if (!flags.Parse(argc, argv, &error)) {
+    std::cerr << "atcsim-baseline: " << error << "\n";
+    return 2;
+  }
+  if (flags.help_requested()) {
+    std::cout << flags.Help();
+    return 0;
+  }
+  EnvConfig base;
+  Status s = MakeEnvConfig(flags.Get("env"), &base);
+  if (!s.ok()) return Fail(s);
+
+  if (!flags.Get("replay").empty()) {
+    std::ifstream in(flags.Get("replay"));
+    if (!in)
+      return Fail(Status(StatusCode::kNotFound,
+                         "--replay=" + flags.Get("replay") + ": cannot open the file"));
+    std::stringstream text;
+    text << in.rdbuf();
+    Scenario scenario;
+    if (!(s = ScenarioFromJson(text.str(), &scenario)).ok()) return Fail(s);
+    base.scenario.num_aircraft = static_cast<int>(scenario.aircraft.size());
+    std::unique_ptr<Env> env;
+    if (!(s = Env::Create(base, &env)).ok()) return Fail(s);
+    OwnedBuffers buffers(env->spec());
+    const std::vector<float> none = NoActionJoint(env->spec());
+    if (!(s = env->ResetToScenario(scenario, buffers.view())).ok()) return Fail(s);
+    while (!env->episode_over()) env->Step(none.data(), buffers.view());
+    const EpisodeMetrics& m = env->metrics();
+    std::printf("intrusions=%lld actions=%lld distance_overhead=%.6f steps=%d exited=%d/%d\n",
+                static_cast<long long>(m.intrusions), static_cast<long long>(m.actions),
+                m.distance_overhead, m.steps, m.aircraft_exited, m.num_aircraft);
+    return 0;
+  }
+
+  ScenarioSet set;
+  if (!(s = ParseScenarioSet(flags.Get("set"), &set)).ok()) return Fail(s);
+  std::vector<long long> counts;
+  long long scenarios = 0;
+  if (!(s = flags.GetIntList("aircraft", &counts)).ok()) return Fail(s);
+  if (!(s = flags.GetInt("scenarios", &scenarios)).ok()) return Fail(s);
+  if (scenarios < 1 || static_cast<unsigned long long>(scenarios) > ScenarioSetSize(set)) {
+    return Fail(InvalidField("--scenarios", scenarios, "must be in [1, set size]"));
+  }
+  std::ofstream csv;
+  if (!flags.Get("csv").empty()) {
+    csv.open(flags.Get("csv"));
+    csv << "env,set,num_aircraft,index,seed,intrusions,actions,distance_overhead,steps,exited\n";
+  }
+  std::printf("no-action baseline: env=%s set=%s scenarios=%lld per count\n",
+              flags.Get("env").c_str(), flags.Get("set").c_str(), scenarios);
+  std::printf("%4s %22s %18s %22s %10s %8s\n", "M", "intrusions (mean±sd)", "actions/aircraft",
+              "distance overhead", "exited", "steps");
+  for (long long count : counts) {
+    EnvConfig config = base;
+    config.scenario.num_aircraft = static_cast<int>(count);
+    std::unique_ptr<Env> env;
+    if (!(s = Env::Create(config, &env)).ok()) return Fail(s);
+    OwnedBuffers buffers(env->spec());
+    const std::vector<float> none = NoActionJoint(env->spec());
+    Moments intrusions, actions, overhead, exited, steps;
+    for (long long k = 0; k < scenarios; ++k) {
+      uint64_t seed;
+      if (!(s = ScenarioSeed(set, config.scenario.num_aircraft, k, &seed)).ok()) return Fail(s);
+      if (!(s = env->Reset(seed, buffers.view())).ok()) return Fail(s);
+      if (k == 0 && count == counts.front() && !flags.Get("export").empty()) {
+        std::ofstream(flags.Get("export")) << ScenarioToJson(env->scenario()) << "\n";
+      }
+      while (!env->episode_over()) env->Step(none.data(), buffers.view());
+      const EpisodeMetrics& m = env->metrics();
+      intrusions.Add(m.intrusions);
+      actions.Add(static_cast<double>(m.actions) / m.num_aircraft);
+      overhead.Add(m.distance_overhead);
+      exited.Add(static_cast<double>(m.aircraft_exited) / m.num_aircraft);
+      steps.Add(m.steps);
+      if (csv.is_open()) {
+        csv << flags.Get("env") << "," << flags.Get("set") << "," << count << "," << k << ","
+            << seed << "," << m.intrusions << "," << m.actions << "," << m.distance_overhead << ","
+            << m.steps << "," << m.aircraft_exited << "\n";
+      }
+    }
+    std::printf("%4lld %12.2f ± %7.2f %10.3f ± %5.3f %12.4f ± %7.4f %9.1f%% %8.1f\n", count,
+                intrusions.mean(), intrusions.stddev(), actions.mean(), actions.stddev(),
+                overhead.mean(), overhead.stddev(), 100 * exited.mean(), steps.mean());
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace atcsim
+
+int main(int argc, char** argv) { return atcsim::Main(argc, argv); }

@@ -1,0 +1,146 @@
+#include "server/core/simulator.h"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "server/core/rng.h"
+
+namespace atcsim {
+namespace {
+
+TEST_CASE("A no-action episode flies straight lines and every aircraft exits") {
+  ScenarioConfig c;
+  c.num_aircraft = 20;
+  for (uint64_t seed = 0; seed < 50; ++seed) {
+    Scenario s;
+    REQUIRE(GenerateScenario(c, seed, &s).ok());
+    Simulator sim(SimConfig{});
+    REQUIRE(sim.Reset(s).ok());
+    std::vector<double> x0(20), y0(20), h0(20);
+    for (int i = 0; i < 20; ++i) {
+      x0[i] = sim.x(i);
+      y0[i] = sim.y(i);
+      h0[i] = sim.heading_deg(i);
+    }
+    while (sim.num_present() > 0 && sim.substeps() < 350) {
+      sim.Advance();
+      for (int i : sim.present_list()) {
+        // Still on the line from the start along the initial heading.
+        const double dx = sim.x(i) - x0[i], dy = sim.y(i) - y0[i];
+        const double h = h0[i] * M_PI / 180.0;
+        REQUIRE(std::fabs(dx * std::cos(h) - dy * std::sin(h)) < 1e-9);
+        REQUIRE(sim.heading_deg(i) == h0[i]);
+      }
+    }
+    CHECK(sim.num_present() == 0);
+    // Flown straight: the overhead can only come from the last sub-step's overshoot.
+    CHECK(sim.DistanceOverhead() >= 0.0);
+    CHECK(sim.DistanceOverhead() < 0.02);
+    for (int i = 0; i < 20; ++i) CHECK(sim.actions_per_aircraft()[i] == 0);
+  }
+}
+
+TEST_CASE("Exit removes an aircraft within the exit radius") {
+  Scenario s;
+  // 450 kt = 0.625 NM per 5 s. Aircraft 0 starts 5.5 NM from its exit: one sub-step brings it
+  // to 4.875 NM.
+  s.aircraft = {{50, 50, 50, 55.5, 450}, {20, 20, 0, 20, 450}};
+  Simulator sim(SimConfig{});
+  REQUIRE(sim.Reset(s).ok());
+  CHECK(sim.present(0));
+  sim.Advance();
+  CHECK_FALSE(sim.present(0));
+  CHECK(sim.present(1));
+  CHECK(sim.num_present() == 1);
+  const double x_after = sim.x(0);
+  sim.Advance();
+  CHECK(sim.x(0) == x_after);  // removed aircraft no longer move
+  CHECK(sim.distance_flown(0) == Approx(0.625));
+}
+
+TEST_CASE("Turns are applied instantly and counted") {
+  Scenario s;
+  s.aircraft = {{50, 50, 50, 120, 360}, {20, 20, 0, 20, 450}};
+  Simulator sim(SimConfig{});
+  REQUIRE(sim.Reset(s).ok());
+  CHECK(sim.heading_deg(0) == Approx(0.0));
+  sim.Turn(0, 90);
+  CHECK(sim.heading_deg(0) == Approx(90.0));
+  sim.Advance();  // 360 kt for 5 s = 0.5 NM east
+  CHECK(sim.x(0) == Approx(50.5));
+  CHECK(sim.y(0) == Approx(50.0).margin(1e-12));
+  sim.Turn(0, -180);
+  CHECK(sim.heading_deg(0) == Approx(270.0));
+  CHECK(sim.actions_per_aircraft()[0] == 2);
+  CHECK(sim.DriftDeg(0) == Approx(90.0).epsilon(1e-2));
+}
+
+TEST_CASE("Intrusion counts match a brute-force reference on random states") {
+  Rng rng(11);
+  for (int trial = 0; trial < 300; ++trial) {
+    Scenario s;
+    const int m = 2 + static_cast<int>(rng.NextU64() % 40);
+    for (int i = 0; i < m; ++i) {
+      // Crowded: many pairs inside 5 NM.
+      s.aircraft.push_back({rng.Uniform(40, 70), rng.Uniform(40, 70), rng.Uniform(0, 120), 0.0,
+                            rng.Uniform(400, 500)});
+    }
+    Simulator sim(SimConfig{});
+    REQUIRE(sim.Reset(s).ok());
+    for (int step = 0; step < 10; ++step) {
+      for (int i : sim.present_list()) {
+        if (rng.NextUnit() < 0.3) sim.Turn(i, rng.Uniform(-22.5, 22.5));
+      }
+      const int counted = sim.Advance();
+      REQUIRE(counted == sim.CountIntrusionsBruteForce());
+      for (int i = 0; i < m; ++i) {
+        bool involved = false;
+        for (int j = 0; j < m; ++j) {
+          if (j != i && sim.present(i) && sim.present(j) &&
+              std::hypot(sim.x(i) - sim.x(j), sim.y(i) - sim.y(j)) < 5.0) {
+            involved = true;
+          }
+        }
+        REQUIRE(sim.in_intrusion(i) == involved);
+      }
+    }
+  }
+}
+
+TEST_CASE("A pair closer than 5 NM for two sub-steps counts twice") {
+  Scenario s;
+  // Parallel tracks 4 NM apart, same speed, far from their exits.
+  s.aircraft = {{30, 30, 30, 120, 450}, {34, 30, 34, 120, 450}};
+  Simulator sim(SimConfig{});
+  REQUIRE(sim.Reset(s).ok());
+  CHECK(sim.Advance() == 1);
+  CHECK(sim.Advance() == 1);
+  CHECK(sim.total_intrusions() == 2);
+}
+
+TEST_CASE("Distance overhead counts the remaining straight distance of present aircraft") {
+  Scenario s;
+  s.aircraft = {{50, 20, 50, 0, 360}, {20, 60, 0, 60, 360}};  // 20 NM each from exit
+  Simulator sim(SimConfig{});
+  REQUIRE(sim.Reset(s).ok());
+  CHECK(sim.DistanceOverhead() == Approx(0.0).margin(1e-12));
+  sim.Turn(0, 180);  // fly away for one sub-step: 0.5 NM away, then needs 15.5 more
+  sim.Advance();
+  // flown 0.5 + 0.5, remaining (20.5-5) + (19.5-5) = 30, minimum 30 -> (31 / 30) - 1
+  CHECK(sim.DistanceOverhead() == Approx(31.0 / 30.0 - 1.0));
+}
+
+TEST_CASE("Reset refuses invalid scenarios and sim configs") {
+  Scenario s;
+  s.aircraft = {{50, 50, 0, 50, 450}, {60, 60, 120, 60, NAN}};
+  Simulator sim(SimConfig{});
+  CHECK_THAT(sim.Reset(s).message(), Catch::Contains("aircraft[1].speed_kt"));
+  SimConfig bad;
+  bad.separation_nm = -1;
+  Simulator sim2(bad);
+  s.aircraft[1].speed_kt = 450;
+  CHECK_THAT(sim2.Reset(s).message(), Catch::Contains("separation_nm=-1"));
+}
+
+}  // namespace
+}  // namespace atcsim

@@ -1,0 +1,229 @@
+#include "server/env/env.h"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstring>
+
+#include "server/core/rng.h"
+#include "tests/env/env_test_util.h"
+
+namespace atcsim {
+namespace {
+
+using testing::Crafted;
+using testing::MakeEnv;
+
+// Aircraft 0 exits after one step (5.5 NM out at 450 kt), aircraft 1 after two (6.1 NM), and
+// aircraft 2 needs many steps.
+Scenario StaggeredExits() {
+  return Crafted({{50, 50, 50, 55.5, 450}, {20, 50, 20, 43.9, 450}, {90, 90, 90, 20, 450}});
+}
+
+TEST_CASE("Individual termination: each agent's exit step is its last transition") {
+  auto env = MakeEnv("SA", 3, 2, TerminationMode::kIndividual);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  CHECK(b.active == std::vector<uint8_t>{1, 1, 1});
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.active == std::vector<uint8_t>{1, 1, 1});
+  CHECK(b.terminated == std::vector<uint8_t>{1, 0, 0});
+  CHECK(b.obs[2] == Approx(4.875));  // its final observation: distance to exit
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.active == std::vector<uint8_t>{0, 1, 1});
+  CHECK(b.terminated == std::vector<uint8_t>{0, 1, 0});
+  CHECK(b.reward[0] == 0.0f);
+  for (int k = 0; k < env->spec().obs_dim; ++k) REQUIRE(b.obs[k] == 0.0f);
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.active == std::vector<uint8_t>{0, 0, 1});
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0});
+  int steps = 3;
+  while (!env->episode_over()) {
+    REQUIRE(env->Step(none.data(), b.view()).ok());
+    ++steps;
+  }
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 1});
+  CHECK(b.truncated == std::vector<uint8_t>{0, 0, 0});
+  CHECK(env->metrics().terminated);
+  CHECK(env->metrics().steps == steps);
+  CHECK(env->metrics().aircraft_exited == 3);
+}
+
+TEST_CASE("Global termination: exits are not terminal; all get it when the episode ends") {
+  auto env = MakeEnv("SA", 3, 2, TerminationMode::kGlobal);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0});
+  CHECK(b.active == std::vector<uint8_t>{1, 1, 1});
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0});
+  CHECK(b.active == std::vector<uint8_t>{0, 1, 1});
+  while (!env->episode_over()) REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 1});
+}
+
+TEST_CASE("Truncation marks the agents still present") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PA", &c).ok());
+  c.scenario.num_aircraft = 3;
+  c.max_time_s = 10;  // two steps
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.truncated == std::vector<uint8_t>{0, 0, 0});
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(env->episode_over());
+  CHECK(b.terminated == std::vector<uint8_t>{0, 1, 0});  // aircraft 1 exited on this step
+  CHECK(b.truncated == std::vector<uint8_t>{0, 0, 1});
+  CHECK(env->metrics().truncated);
+  CHECK_FALSE(env->metrics().terminated);
+  CHECK(env->Step(none.data(), b.view()).code() == StatusCode::kFailedPrecondition);
+}
+
+TEST_CASE("No-action episodes end by 350 steps, every aircraft exiting") {
+  auto env = MakeEnv("SA", 20, 4);
+  OwnedBuffers b(env->spec());
+  const std::vector<float> none = NoActionJoint(env->spec());
+  for (uint64_t seed = 0; seed < 30; ++seed) {
+    REQUIRE(env->Reset(seed, b.view()).ok());
+    while (!env->episode_over()) REQUIRE(env->Step(none.data(), b.view()).ok());
+    CHECK(env->metrics().terminated);
+    CHECK(env->metrics().steps <= 350);
+    CHECK(env->metrics().actions == 0);
+    CHECK(env->metrics().aircraft_exited == 20);
+    CHECK(env->metrics().distance_overhead < 0.02);
+  }
+}
+
+TEST_CASE("PL20 counts intrusions exactly as four 5 s sub-steps") {
+  auto pl20 = MakeEnv("PL20", 15, 4);
+  auto pl5 = MakeEnv("PL5", 15, 4);
+  OwnedBuffers b20(pl20->spec()), b5(pl5->spec());
+  const std::vector<float> none = NoActionJoint(pl5->spec());
+  int64_t total = 0;
+  for (uint64_t seed = 0; seed < 40; ++seed) {
+    REQUIRE(pl20->Reset(seed, b20.view()).ok());
+    REQUIRE(pl5->Reset(seed, b5.view()).ok());
+    while (!pl20->episode_over()) {
+      REQUIRE(pl20->Step(none.data(), b20.view()).ok());
+      for (int k = 0; k < 4 && !pl5->episode_over(); ++k) {
+        REQUIRE(pl5->Step(none.data(), b5.view()).ok());
+      }
+      REQUIRE(pl20->metrics().intrusions == pl5->metrics().intrusions);
+    }
+    CHECK(pl5->episode_over());
+    CHECK(pl20->sim().time_s() == pl5->sim().time_s());
+    total += pl20->metrics().intrusions;
+  }
+  CHECK(total > 0);  // the comparison saw intrusions at all
+}
+
+TEST_CASE("PL20 truncates after 88 steps at exactly 1750 s") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PL20", &c).ok());
+  c.scenario.num_aircraft = 2;
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  // Two aircraft circling: full right turns every step never reach the exit.
+  REQUIRE(
+      env->ResetToScenario(Crafted({{30, 30, 30, 120, 400}, {90, 90, 90, 0, 400}}), b.view()).ok());
+  const float turn[] = {1.0f, 1.0f};
+  while (!env->episode_over()) REQUIRE(env->Step(turn, b.view()).ok());
+  CHECK(env->metrics().steps == 88);
+  CHECK(env->sim().time_s() == 1750.0);
+  CHECK(env->metrics().truncated);
+  CHECK(b.truncated == std::vector<uint8_t>{1, 1});
+}
+
+TEST_CASE("SA executes at most one action per step, the highest priority") {
+  auto env = MakeEnv("SA", 3, 2);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  const float joint[] = {0.3f, 0.44f, 0.5f, -0.2f, 0.9f, 0.1f};
+  const double before = env->sim().heading_deg(2);
+  REQUIRE(env->Step(joint, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{2});
+  CHECK(env->sim().heading_deg(2) == Approx(before + 0.1f * 22.5));
+  CHECK(env->metrics().actions == 1);
+  CHECK(env->metrics().actions_per_aircraft == std::vector<int32_t>{0, 0, 1});
+  const float negative[] = {-0.7f, 0.5f, -0.1f, 0.5f, -0.4f, 0.5f};
+  REQUIRE(env->Step(negative, b.view()).ok());
+  CHECK(env->last_executed().empty());
+}
+
+TEST_CASE("Departed agents cannot win the priority filter") {
+  auto env = MakeEnv("SA", 3, 2);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(none.data(), b.view()).ok());  // aircraft 0 exits
+  const float joint[] = {1.0f, 1.0f, 0.1f, 0.2f, -1.0f, 0.0f};
+  REQUIRE(env->Step(joint, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{1});
+}
+
+TEST_CASE("Bad actions are refused and change nothing") {
+  auto env = MakeEnv("SA", 3, 2);
+  OwnedBuffers b(env->spec());
+  std::vector<float> a = NoActionJoint(env->spec());
+  CHECK(env->Step(a.data(), b.view()).code() == StatusCode::kFailedPrecondition);
+  REQUIRE(env->Reset(3, b.view()).ok());
+  const std::vector<float> obs_before = b.obs;
+  const double x_before = env->sim().x(0);
+  SECTION("NaN") {
+    a[3] = NAN;
+    Status s = env->Step(a.data(), b.view());
+    CHECK(s.code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(s.message(), Catch::Contains("actions[1].turn=nan"));
+  }
+  SECTION("out of bounds") {
+    a[4] = 1.5f;
+    CHECK_THAT(env->Step(a.data(), b.view()).message(), Catch::Contains("actions[2].priority=1.5"));
+  }
+  SECTION("infinite") {
+    a[0] = -INFINITY;
+    CHECK_THAT(env->Step(a.data(), b.view()).message(), Catch::Contains("actions[0].priority"));
+  }
+  CHECK(env->sim().x(0) == x_before);
+  CHECK(env->metrics().steps == 0);
+  CHECK(b.obs == obs_before);
+}
+
+TEST_CASE("Resetting to a scenario of the wrong size is refused") {
+  auto env = MakeEnv("SA", 3, 2);
+  OwnedBuffers b(env->spec());
+  Status s =
+      env->ResetToScenario(Crafted({{50, 50, 0, 50, 450}, {60, 60, 120, 60, 450}}), b.view());
+  CHECK_THAT(s.message(), Catch::Contains("must equal the env's num_aircraft 3"));
+  CHECK_FALSE(env->started());
+}
+
+TEST_CASE("Same seed and actions give the same bits, different seeds differ") {
+  for (const std::string& name : EnvNames()) {
+    auto e1 = MakeEnv(name, 10, 4), e2 = MakeEnv(name, 10, 4), e3 = MakeEnv(name, 10, 4);
+    OwnedBuffers b1(e1->spec()), b2(e2->spec()), b3(e3->spec());
+    REQUIRE(e1->Reset(77, b1.view()).ok());
+    REQUIRE(e2->Reset(77, b2.view()).ok());
+    REQUIRE(e3->Reset(78, b3.view()).ok());
+    CHECK(b1.obs != b3.obs);
+    Rng rng(5);
+    std::vector<float> a(10 * e1->spec().action_dim);
+    while (!e1->episode_over()) {
+      for (float& v : a) v = static_cast<float>(rng.Uniform(-1, 1));
+      REQUIRE(e1->Step(a.data(), b1.view()).ok());
+      REQUIRE(e2->Step(a.data(), b2.view()).ok());
+      REQUIRE(std::memcmp(b1.obs.data(), b2.obs.data(), b1.obs.size() * 4) == 0);
+      REQUIRE(std::memcmp(b1.reward.data(), b2.reward.data(), b1.reward.size() * 4) == 0);
+    }
+    CHECK(e2->episode_over());
+  }
+}
+
+}  // namespace
+}  // namespace atcsim

@@ -1,0 +1,122 @@
+#include "server/env/observation.h"
+
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "tests/env/env_test_util.h"
+
+namespace atcsim {
+namespace {
+
+using testing::Crafted;
+using testing::MakeEnv;
+
+// A at (50,50) flying north to (50,120); B at (60,50) flying west to (0,50); both 400 kt.
+Scenario CrossingPair() { return Crafted({{50, 50, 50, 120, 400}, {60, 50, 0, 50, 400}}); }
+
+TEST_CASE("Standard observation of a crossing pair matches hand-computed geometry") {
+  auto env = MakeEnv("SA", 2, 1);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(CrossingPair(), b.view()).ok());
+  const float* a = b.obs.data();
+  CHECK(a[0] == Approx(0.0).margin(1e-7));  // sin drift
+  CHECK(a[1] == Approx(1.0));               // cos drift
+  CHECK(a[2] == Approx(70.0));              // distance to exit
+  CHECK(a[3] == Approx(400.0));             // speed
+  CHECK(a[4] == 1.0f);                      // present
+  CHECK(a[5] == Approx(10.0));              // dx: B is 10 NM to the right
+  CHECK(a[6] == Approx(0.0).margin(1e-6));  // dy
+  CHECK(a[7] == Approx(-400.0));            // dvx
+  CHECK(a[8] == Approx(-400.0));            // dvy
+  CHECK(a[9] == Approx(10.0));              // distance
+  CHECK(a[10] == Approx(45.0));             // time to CPA: 4000 / 320000 h
+  CHECK(a[11] == Approx(std::sqrt(50.0)));  // CPA at (5, -5)
+
+  const float* o = b.obs.data() + env->spec().obs_dim;  // B, flying west: right is north
+  CHECK(o[5] == Approx(0.0).margin(1e-5));              // A is straight ahead...
+  CHECK(o[6] == Approx(10.0));                          // ...10 NM
+  CHECK(o[7] == Approx(400.0));                         // A moves to B's right
+  CHECK(o[8] == Approx(-400.0));                        // and closes
+  CHECK(o[10] == Approx(45.0));
+}
+
+TEST_CASE("Diverging neighbours have time to CPA 0 and CPA distance = distance") {
+  auto env = MakeEnv("PA", 2, 1);
+  OwnedBuffers b(env->spec());
+  // Both fly away from each other along x.
+  REQUIRE(
+      env->ResetToScenario(Crafted({{50, 50, 0, 50, 450}, {60, 50, 120, 50, 450}}), b.view()).ok());
+  CHECK(b.obs[10] == 0.0f);
+  CHECK(b.obs[11] == Approx(10.0));
+  CHECK(b.obs[9] == Approx(10.0));
+}
+
+TEST_CASE("Neighbours are nearest first, missing ones are zero with present = 0") {
+  auto env = MakeEnv("SA", 3, 4);
+  OwnedBuffers b(env->spec());
+  // Own at (50,50) north; one at 30 NM east, one at 20 NM north.
+  REQUIRE(env->ResetToScenario(
+                 Crafted({{50, 50, 50, 120, 450}, {80, 50, 120, 50, 450}, {50, 70, 50, 120, 450}}),
+                 b.view())
+              .ok());
+  const float* o = b.obs.data();
+  CHECK(o[4] == 1.0f);
+  CHECK(o[9] == Approx(20.0));  // nearest: aircraft 2
+  CHECK(o[6] == Approx(20.0));  // straight ahead
+  CHECK(o[12] == 1.0f);
+  CHECK(o[17] == Approx(30.0));  // second: aircraft 1
+  CHECK(o[13] == Approx(30.0));  // to the right
+  for (int k = 20; k < 36; ++k) CHECK(o[k] == 0.0f);
+  // The 1.0 drift of aircraft 1: its exit (120,50) is due east, heading 90: drift 0.
+  const float* o1 = b.obs.data() + env->spec().obs_dim;
+  CHECK(o1[0] == Approx(0.0).margin(1e-7));
+  CHECK(o1[1] == Approx(1.0));
+}
+
+TEST_CASE("Drift features follow a turn") {
+  auto env = MakeEnv("PA", 2, 1);
+  OwnedBuffers b(env->spec());
+  REQUIRE(
+      env->ResetToScenario(Crafted({{50, 50, 50, 120, 450}, {20, 20, 0, 20, 450}}), b.view()).ok());
+  const float turn_right[] = {1.0f, 0.0f};  // 22.5 deg right for aircraft 0
+  REQUIRE(env->Step(turn_right, b.view()).ok());
+  // Heading 22.5, exit almost straight north: drift ~ -22.5 deg.
+  const double drift = std::atan2(b.obs[0], b.obs[1]) * 180 / M_PI;
+  CHECK(drift == Approx(-22.5).epsilon(0.02));
+}
+
+TEST_CASE("Badea observation: predicted-distance order, world-frame offsets, padding") {
+  auto env = MakeEnv("RE", 2, 2);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(CrossingPair(), b.view()).ok());
+  const float* a = b.obs.data();
+  CHECK(a[0] == Approx(400.0));
+  CHECK(a[1] == Approx(400.0));
+  CHECK(a[2] == Approx(0.0).margin(1e-7));
+  CHECK(a[3] == Approx(1.0));
+  CHECK(a[4] == Approx(10.0));
+  const double px = 10 - 400.0 * 20 / 3600, py = -400.0 * 20 / 3600;
+  CHECK(a[5] == Approx(std::sqrt(px * px + py * py)));
+  CHECK(a[6] == Approx(10.0));
+  CHECK(a[7] == Approx(0.0).margin(1e-6));
+  CHECK(a[8] == Approx(-90.0));  // B heads 270, A heads 0
+  CHECK(a[9] == 250.0f);         // padding
+  CHECK(a[10] == 250.0f);
+  CHECK(a[11] == 0.0f);
+}
+
+TEST_CASE("Badea neighbours are sorted by predicted, not current, distance") {
+  auto env = MakeEnv("RE", 3, 2);
+  OwnedBuffers b(env->spec());
+  // Own (50,50) north at 450. C1 12 NM ahead, flying north at 450 (stays 12 NM away).
+  // C2 14 NM to the east flying west fast at 500: in 20 s it is 14 - 2.78 = 11.2 NM away.
+  REQUIRE(env->ResetToScenario(
+                 Crafted({{50, 50, 50, 120, 450}, {50, 62, 50, 120, 450}, {64, 50, 0, 50, 500}}),
+                 b.view())
+              .ok());
+  CHECK(b.obs[4] == Approx(14.0));  // first listed: aircraft 2, currently farther
+  CHECK(b.obs[9] == Approx(12.0));
+}
+
+}  // namespace
+}  // namespace atcsim

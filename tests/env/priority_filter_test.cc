@@ -1,0 +1,52 @@
+#include "server/env/priority_filter.h"
+
+#include <catch2/catch.hpp>
+
+namespace atcsim {
+namespace {
+
+TEST_CASE("The paper's first three-agent example executes the highest priority") {
+  // Actions (p, turn): (0.3, 0.44), (0.5, -0.2), (0.9, 0.1): the last is executed.
+  const float p[] = {0.3f, 0.5f, 0.9f};
+  CHECK(PriorityFilter(p, nullptr, 3, 1) == std::vector<int>{2});
+}
+
+TEST_CASE("The paper's second example: the best priority is negative, so nothing runs") {
+  const float p[] = {-0.7f, -0.1f, -0.4f};
+  CHECK(PriorityFilter(p, nullptr, 3, 1).empty());
+}
+
+TEST_CASE("Priority filter edge cases") {
+  SECTION("zero priority is executed") {
+    const float p[] = {-0.5f, 0.0f};
+    CHECK(PriorityFilter(p, nullptr, 2, 1) == std::vector<int>{1});
+  }
+  SECTION("ties go to the lowest slot") {
+    const float p[] = {0.2f, 0.7f, 0.7f, 0.7f};
+    CHECK(PriorityFilter(p, nullptr, 4, 1) == std::vector<int>{1});
+    CHECK(PriorityFilter(p, nullptr, 4, 2) == (std::vector<int>{1, 2}));
+  }
+  SECTION("ineligible slots are ignored") {
+    const float p[] = {0.9f, 0.1f, 0.5f};
+    const uint8_t eligible[] = {0, 1, 1};
+    CHECK(PriorityFilter(p, eligible, 3, 1) == std::vector<int>{2});
+  }
+  SECTION("k actions, highest first, negatives dropped") {
+    const float p[] = {0.1f, -0.2f, 0.8f, 0.4f, -0.9f};
+    CHECK(PriorityFilter(p, nullptr, 5, 3) == (std::vector<int>{2, 3, 0}));
+    CHECK(PriorityFilter(p, nullptr, 5, 10) == (std::vector<int>{2, 3, 0}));
+  }
+  SECTION("NaN priorities never win") {
+    const float p[] = {NAN, 0.1f};
+    CHECK(PriorityFilter(p, nullptr, 2, 1) == std::vector<int>{1});
+  }
+  SECTION("strided input reads the priority column") {
+    const float joint[] = {0.2f, 1.0f, 0.6f, -1.0f, 0.4f, 0.5f};
+    int out[1];
+    CHECK(PriorityFilterInto(joint, 2, nullptr, 3, 1, out) == 1);
+    CHECK(out[0] == 1);
+  }
+}
+
+}  // namespace
+}  // namespace atcsim
