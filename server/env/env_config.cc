@@ -15,7 +15,102 @@ Status CheckFinite(const char* field, double v) {
   return Status::Ok();
 }
 
+// A numeric field of EnvConfig addressable by name.
+struct ParamField {
+  const char* name;
+  double EnvConfig::*as_double;
+  int EnvConfig::*as_int;
+  double RewardConfig::*reward;
+  double ScenarioConfig::*scenario_double;
+  int ScenarioConfig::*scenario_int;
+  double SimConfig::*sim;
+};
+
+const std::vector<ParamField>& ParamFields() {
+  static const std::vector<ParamField> kFields = {
+      {"scenario.sector_size_nm", nullptr, nullptr, nullptr, &ScenarioConfig::sector_size_nm,
+       nullptr, nullptr},
+      {"scenario.start_margin_nm", nullptr, nullptr, nullptr, &ScenarioConfig::start_margin_nm,
+       nullptr, nullptr},
+      {"scenario.min_start_separation_nm", nullptr, nullptr, nullptr,
+       &ScenarioConfig::min_start_separation_nm, nullptr, nullptr},
+      {"scenario.speed_min_kt", nullptr, nullptr, nullptr, &ScenarioConfig::speed_min_kt, nullptr,
+       nullptr},
+      {"scenario.speed_max_kt", nullptr, nullptr, nullptr, &ScenarioConfig::speed_max_kt, nullptr,
+       nullptr},
+      {"scenario.max_tries_per_aircraft", nullptr, nullptr, nullptr, nullptr,
+       &ScenarioConfig::max_tries_per_aircraft, nullptr},
+      {"sim.substep_s", nullptr, nullptr, nullptr, nullptr, nullptr, &SimConfig::substep_s},
+      {"sim.separation_nm", nullptr, nullptr, nullptr, nullptr, nullptr, &SimConfig::separation_nm},
+      {"sim.exit_radius_nm", nullptr, nullptr, nullptr, nullptr, nullptr,
+       &SimConfig::exit_radius_nm},
+      {"step_s", &EnvConfig::step_s, nullptr, nullptr, nullptr, nullptr, nullptr},
+      {"max_time_s", &EnvConfig::max_time_s, nullptr, nullptr, nullptr, nullptr, nullptr},
+      {"max_turn_deg", &EnvConfig::max_turn_deg, nullptr, nullptr, nullptr, nullptr, nullptr},
+      {"priority_k", nullptr, &EnvConfig::priority_k, nullptr, nullptr, nullptr, nullptr},
+      {"min_turn_deg", &EnvConfig::min_turn_deg, nullptr, nullptr, nullptr, nullptr, nullptr},
+      {"cpa_time_cap_s", &EnvConfig::cpa_time_cap_s, nullptr, nullptr, nullptr, nullptr, nullptr},
+      {"badea_lookahead_s", &EnvConfig::badea_lookahead_s, nullptr, nullptr, nullptr, nullptr,
+       nullptr},
+      {"badea_pad_distance_nm", &EnvConfig::badea_pad_distance_nm, nullptr, nullptr, nullptr,
+       nullptr, nullptr},
+      {"reward.intrusion", nullptr, nullptr, &RewardConfig::intrusion, nullptr, nullptr, nullptr},
+      {"reward.drift", nullptr, nullptr, &RewardConfig::drift, nullptr, nullptr, nullptr},
+      {"reward.turn_size", nullptr, nullptr, &RewardConfig::turn_size, nullptr, nullptr, nullptr},
+      {"reward.priority", nullptr, nullptr, &RewardConfig::priority, nullptr, nullptr, nullptr},
+      {"reward.action_cost", nullptr, nullptr, &RewardConfig::action_cost, nullptr, nullptr,
+       nullptr},
+      {"reward.re_intrusion", nullptr, nullptr, &RewardConfig::re_intrusion, nullptr, nullptr,
+       nullptr},
+      {"reward.re_drift", nullptr, nullptr, &RewardConfig::re_drift, nullptr, nullptr, nullptr},
+      {"reward.re_drift_offset", nullptr, nullptr, &RewardConfig::re_drift_offset, nullptr, nullptr,
+       nullptr},
+  };
+  return kFields;
+}
+
 }  // namespace
+
+Status SetConfigParam(const std::string& name, double value, EnvConfig* c) {
+  for (const ParamField& f : ParamFields()) {
+    if (name != f.name) continue;
+    const bool is_int = f.as_int != nullptr || f.scenario_int != nullptr;
+    if (is_int) {
+      if (!std::isfinite(value) || value != std::floor(value) || std::fabs(value) > 1e9) {
+        return InvalidField(name, value, "must be an integer");
+      }
+      if (f.as_int) c->*f.as_int = static_cast<int>(value);
+      if (f.scenario_int) c->scenario.*f.scenario_int = static_cast<int>(value);
+    } else if (f.as_double) {
+      c->*f.as_double = value;
+    } else if (f.reward) {
+      c->reward.*f.reward = value;
+    } else if (f.scenario_double) {
+      c->scenario.*f.scenario_double = value;
+    } else if (f.sim) {
+      c->sim.*f.sim = value;
+    }
+    return Status::Ok();
+  }
+  return Status(StatusCode::kNotFound, "params." + name + ": unknown config field");
+}
+
+std::vector<std::pair<std::string, double>> ListConfigParams(const EnvConfig& c) {
+  std::vector<std::pair<std::string, double>> out;
+  out.emplace_back("scenario.num_aircraft", c.scenario.num_aircraft);
+  out.emplace_back("num_neighbours", c.num_neighbours);
+  for (const ParamField& f : ParamFields()) {
+    double v = 0;
+    if (f.as_int) v = c.*f.as_int;
+    if (f.scenario_int) v = c.scenario.*f.scenario_int;
+    if (f.as_double) v = c.*f.as_double;
+    if (f.reward) v = c.reward.*f.reward;
+    if (f.scenario_double) v = c.scenario.*f.scenario_double;
+    if (f.sim) v = c.sim.*f.sim;
+    out.emplace_back(f.name, v);
+  }
+  return out;
+}
 
 int EnvConfig::substeps_per_step() const {
   return static_cast<int>(std::lround(step_s / sim.substep_s));

@@ -4,6 +4,7 @@
 #define ATCSIM_SERVER_ENV_ENV_CONFIG_H_
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "server/core/scenario.h"
@@ -84,6 +85,13 @@ Status ValidateEnvConfig(const EnvConfig& config);
 Status ParseTerminationMode(const std::string& text, TerminationMode* out);
 // "individual" or "global".
 const char* TerminationModeName(TerminationMode mode);
+
+// Sets a numeric config field by its name (e.g. "reward.drift", "scenario.sector_size_nm",
+// "priority_k"). Integer fields need an integral value. Unknown names fail with NOT_FOUND.
+Status SetConfigParam(const std::string& name, double value, EnvConfig* config);
+
+// Every numeric field, name -> value, in a fixed order (the names SetConfigParam takes).
+std::vector<std::pair<std::string, double>> ListConfigParams(const EnvConfig& config);
 
 // One observation feature: its name, unit and whether it is a 0/1 flag (flags are not normalised).
 struct FeatureSpec {

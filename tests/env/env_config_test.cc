@@ -110,3 +110,38 @@ TEST_CASE("Termination modes parse by name") {
 
 }  // namespace
 }  // namespace atcsim
+
+namespace atcsim {
+namespace {
+
+TEST_CASE("Config fields are settable and listable by name") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("SA", &c).ok());
+  REQUIRE(SetConfigParam("reward.drift", -0.3, &c).ok());
+  REQUIRE(SetConfigParam("scenario.sector_size_nm", 200, &c).ok());
+  REQUIRE(SetConfigParam("priority_k", 2, &c).ok());
+  REQUIRE(SetConfigParam("sim.exit_radius_nm", 4, &c).ok());
+  CHECK(c.reward.drift == -0.3);
+  CHECK(c.scenario.sector_size_nm == 200);
+  CHECK(c.priority_k == 2);
+  CHECK(c.sim.exit_radius_nm == 4);
+  CHECK_THAT(SetConfigParam("priority_k", 1.5, &c).message(), Catch::Contains("priority_k=1.5"));
+  Status s = SetConfigParam("reward.bogus", 1, &c);
+  CHECK(s.code() == StatusCode::kNotFound);
+  CHECK_THAT(s.message(), Catch::Contains("reward.bogus"));
+  bool seen = false;
+  for (const auto& [name, value] : ListConfigParams(c)) {
+    if (name == "reward.drift") {
+      seen = true;
+      CHECK(value == -0.3);
+    }
+    EnvConfig copy = c;
+    if (name != "scenario.num_aircraft" && name != "num_neighbours") {
+      CHECK(SetConfigParam(name, value, &copy).ok());
+    }
+  }
+  CHECK(seen);
+}
+
+}  // namespace
+}  // namespace atcsim

@@ -1,0 +1,83 @@
+// atcsim-server: serves atcsim environments over ZeroMQ + Protobuf (proto/atcsim/v1).
+#include <csignal>
+#include <cstdio>
+#include <iostream>
+
+#include "server/service/server.h"
+#include "server/tools/flags.h"
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+
+void OnSignal(int) { g_stop.store(true); }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using atcsim::Status;
+  atcsim::Flags flags(
+      "atcsim-server: ATC environments for multi-agent RL over ZeroMQ/Protobuf.\n"
+      "Usage: atcsim-server [--bind tcp://127.0.0.1:5555] [--threads 1] ...\n"
+      "Prints one line 'atcsim-server ready endpoint=ENDPOINT ...' once it serves.");
+  flags.Define("bind", "tcp://127.0.0.1:5555",
+               "ZeroMQ endpoint to bind; port 0 or * picks a free port; ipc://PATH works too");
+  flags.Define("threads", "1", "worker threads stepping the envs of a batch");
+  flags.Define("max-envs-per-pool", "4096", "cap on envs in one pool");
+  flags.Define("max-total-envs", "65536", "cap on envs over all pools");
+  flags.Define("max-aircraft", "1000", "cap on aircraft per env");
+  flags.Define("max-pools-per-client", "256", "cap on pools one client holds");
+  flags.Define("max-request-bytes", "67108864", "larger requests get RESOURCE_EXHAUSTED");
+  flags.Define("idle-timeout-s", "600", "pools unused this long are reclaimed");
+  std::string error;
+  if (!flags.Parse(argc, argv, &error)) {
+    std::cerr << "atcsim-server: " << error << "\n";
+    return 2;
+  }
+  if (flags.help_requested()) {
+    std::cout << flags.Help();
+    return 0;
+  }
+  atcsim::ServiceOptions options;
+  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes;
+  double idle;
+  for (Status s :
+       {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
+        flags.GetInt("max-total-envs", &max_total), flags.GetInt("max-aircraft", &max_aircraft),
+        flags.GetInt("max-pools-per-client", &max_pools),
+        flags.GetInt("max-request-bytes", &max_bytes), flags.GetDouble("idle-timeout-s", &idle)}) {
+    if (!s.ok()) {
+      std::cerr << "atcsim-server: " << s.message() << "\n";
+      return 2;
+    }
+  }
+  if (threads < 1 || threads > 1024 || max_envs < 1 || max_total < 1 || max_aircraft < 2 ||
+      max_pools < 1 || max_bytes < 1024 || !(idle > 0)) {
+    std::cerr << "atcsim-server: --threads must be in [1, 1024], caps >= 1, --max-aircraft >= 2, "
+                 "--max-request-bytes >= 1024, --idle-timeout-s > 0\n";
+    return 2;
+  }
+  options.threads = static_cast<int>(threads);
+  options.max_envs_per_pool = static_cast<uint32_t>(max_envs);
+  options.max_total_envs = static_cast<uint64_t>(max_total);
+  options.max_aircraft = static_cast<uint32_t>(max_aircraft);
+  options.max_pools_per_client = static_cast<uint32_t>(max_pools);
+  options.max_request_bytes = static_cast<uint64_t>(max_bytes);
+  options.idle_timeout_s = idle;
+
+  atcsim::Server server(options);
+  std::string bound;
+  Status s = server.Bind(flags.Get("bind"), &bound);
+  if (!s.ok()) {
+    std::cerr << "atcsim-server: " << s.message() << "\n";
+    return 1;
+  }
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u\n", bound.c_str(),
+              options.threads, atcsim::kProtocolVersion);
+  std::fflush(stdout);
+  server.Run(g_stop);
+  std::printf("atcsim-server stopped\n");
+  return 0;
+}

@@ -1,0 +1,218 @@
+#include "server/pool/pool.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "server/core/rng.h"
+
+namespace atcsim {
+namespace {
+
+// Advances an env's seed sequence; a fixed odd constant keeps it away from the set seeds' words.
+uint64_t NextInSequence(uint64_t seed) { return Mix64(seed ^ 0xA7C5'1A11'5EED'0001ULL); }
+
+// Envs per thread below which a batch is stepped on fewer threads (thread hand-off costs more
+// than a few env steps).
+constexpr int kMinEnvsPerThread = 4;
+
+}  // namespace
+
+Pool::Pool(std::vector<std::unique_ptr<Env>> envs, std::vector<uint64_t> next_seeds,
+           bool with_state)
+    : envs_(std::move(envs)), next_seeds_(std::move(next_seeds)), with_state_(with_state) {}
+
+Status Pool::Create(const EnvConfig& config, int num_envs, const std::vector<uint64_t>& seeds,
+                    uint64_t base_seed, bool with_state, std::unique_ptr<Pool>* out) {
+  if (num_envs < 1) return InvalidField("num_envs", num_envs, "must be at least 1");
+  if (!seeds.empty() && seeds.size() != static_cast<size_t>(num_envs)) {
+    return InvalidField("seeds.size", seeds.size(),
+                        "must be 0 or num_envs=" + std::to_string(num_envs));
+  }
+  ATCSIM_RETURN_IF_ERROR(ValidateEnvConfig(config));
+  std::vector<uint64_t> first(num_envs);
+  for (int i = 0; i < num_envs; ++i) {
+    first[i] = seeds.empty() ? Mix64(base_seed + 0x9E3779B97F4A7C15ULL * (i + 1)) : seeds[i];
+  }
+  Scenario probe;  // refuse densities the generator cannot meet now, not at the first reset
+  ATCSIM_RETURN_IF_ERROR(GenerateScenario(config.scenario, first[0], &probe));
+  std::vector<std::unique_ptr<Env>> envs(num_envs);
+  for (int i = 0; i < num_envs; ++i) ATCSIM_RETURN_IF_ERROR(Env::Create(config, &envs[i]));
+  out->reset(new Pool(std::move(envs), std::move(first), with_state));
+  return Status::Ok();
+}
+
+Status Pool::ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32_t>* ids) const {
+  ids->clear();
+  if (env_ids.empty()) {
+    for (int i = 0; i < num_envs(); ++i) ids->push_back(i);
+    return Status::Ok();
+  }
+  std::vector<uint8_t> seen(num_envs(), 0);
+  for (size_t b = 0; b < env_ids.size(); ++b) {
+    const uint32_t id = env_ids[b];
+    if (id >= static_cast<uint32_t>(num_envs())) {
+      return Status(StatusCode::kNotFound,
+                    "env_ids[" + std::to_string(b) + "]=" + std::to_string(id) +
+                        ": the pool has envs 0.." + std::to_string(num_envs() - 1));
+    }
+    if (seen[id]) {
+      return InvalidField("env_ids[" + std::to_string(b) + "]", id, "appears twice");
+    }
+    seen[id] = 1;
+    ids->push_back(id);
+  }
+  return Status::Ok();
+}
+
+void Pool::PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const {
+  const size_t b = ids.size(), a = spec().num_agents, d = spec().obs_dim;
+  out->env_ids = ids;
+  out->obs.resize(b * a * d);
+  out->reward.resize(b * a);
+  out->terminated.resize(b * a);
+  out->truncated.resize(b * a);
+  out->active.resize(b * a);
+  out->autoreset.assign(b, 0);
+  out->state.resize(with_state_ ? b * a * 4 : 0);
+  out->episodes.clear();
+}
+
+void Pool::WriteState(int b, const Env& env, BatchResult* out) const {
+  if (!with_state_) return;
+  const int a = spec().num_agents;
+  double* s = out->state.data() + static_cast<size_t>(b) * a * 4;
+  const Simulator& sim = env.sim();
+  for (int i = 0; i < a; ++i, s += 4) {
+    s[0] = sim.x(i);
+    s[1] = sim.y(i);
+    s[2] = sim.heading_deg(i);
+    s[3] = sim.present(i) ? 1.0 : 0.0;
+  }
+}
+
+uint64_t Pool::TakeNextSeed(int env_id) {
+  const uint64_t seed = next_seeds_[env_id];
+  next_seeds_[env_id] = NextInSequence(seed);
+  return seed;
+}
+
+Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, ThreadPool* threads,
+                   BatchResult* out) {
+  std::vector<uint32_t> ids;
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
+  const size_t n = ids.size();
+  if (!rs.seeds.empty() && rs.use_scenario_set) {
+    return Status(StatusCode::kInvalidArgument, "reset: give seeds or scenario_set, not both");
+  }
+  if (!rs.seeds.empty() && rs.seeds.size() != n) {
+    return InvalidField("seeds.size", rs.seeds.size(),
+                        "must equal the number of env ids " + std::to_string(n));
+  }
+  if (rs.use_scenario_set && rs.scenario_indices.size() != n) {
+    return InvalidField("scenario_indices.size", rs.scenario_indices.size(),
+                        "must equal the number of env ids " + std::to_string(n));
+  }
+  std::vector<uint64_t> seeds(n);
+  for (size_t b = 0; b < n; ++b) {
+    if (!rs.seeds.empty()) {
+      seeds[b] = rs.seeds[b];
+    } else if (rs.use_scenario_set) {
+      Status s =
+          ScenarioSeed(rs.scenario_set, spec().num_agents, rs.scenario_indices[b], &seeds[b]);
+      if (!s.ok())
+        return Status(s.code(), "scenario_indices[" + std::to_string(b) + "]: " + s.message());
+    } else {
+      seeds[b] = next_seeds_[ids[b]];
+    }
+  }
+  // Generate every scenario before touching any env, so a failure changes nothing.
+  scenarios_.resize(n);
+  statuses_.assign(n, Status::Ok());
+  const ScenarioConfig& sc = config().scenario;
+  threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
+    for (int b = begin; b < end; ++b) statuses_[b] = GenerateScenario(sc, seeds[b], &scenarios_[b]);
+  });
+  for (size_t b = 0; b < n; ++b) {
+    if (!statuses_[b].ok()) {
+      return Status(statuses_[b].code(),
+                    "env " + std::to_string(ids[b]) + ": " + statuses_[b].message());
+    }
+  }
+  PrepareOutput(ids, out);
+  const size_t a = spec().num_agents, d = spec().obs_dim;
+  threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
+    for (int b = begin; b < end; ++b) {
+      StepBuffers view{out->obs.data() + b * a * d, out->reward.data() + b * a,
+                       out->terminated.data() + b * a, out->truncated.data() + b * a,
+                       out->active.data() + b * a};
+      envs_[ids[b]]->ResetToScenario(scenarios_[b], view);  // validated scenario: cannot fail
+      WriteState(b, *envs_[ids[b]], out);
+    }
+  });
+  for (size_t b = 0; b < n; ++b) next_seeds_[ids[b]] = NextInSequence(seeds[b]);
+  return Status::Ok();
+}
+
+Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
+                  ThreadPool* threads, BatchResult* out) {
+  std::vector<uint32_t> ids;
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
+  const size_t n = ids.size(), a = spec().num_agents, d = spec().obs_dim;
+  const size_t per_env = a * spec().action_dim;
+  if (num_actions != n * per_env) {
+    return InvalidField("actions.size", num_actions,
+                        "must be " + std::to_string(n) + " envs x " + std::to_string(a) +
+                            " agents x " + std::to_string(spec().action_dim) + " = " +
+                            std::to_string(n * per_env));
+  }
+  for (size_t b = 0; b < n; ++b) {
+    const Env& env = *envs_[ids[b]];
+    if (!env.started()) {
+      return Status(StatusCode::kFailedPrecondition,
+                    "env " + std::to_string(ids[b]) + " has not been reset");
+    }
+    Status s = env.ValidateActions(actions + b * per_env);
+    if (!s.ok()) return Status(s.code(), "env " + std::to_string(ids[b]) + ": " + s.message());
+  }
+  // Autoreset scenarios are generated up front too: a generator failure must not leave the
+  // batch half stepped.
+  std::vector<size_t> resetting;
+  for (size_t b = 0; b < n; ++b) {
+    if (envs_[ids[b]]->episode_over()) resetting.push_back(b);
+  }
+  scenarios_.resize(n);
+  for (size_t r : resetting) {
+    Status s = GenerateScenario(config().scenario, next_seeds_[ids[r]], &scenarios_[r]);
+    if (!s.ok())
+      return Status(s.code(), "autoreset of env " + std::to_string(ids[r]) + ": " + s.message());
+  }
+  for (size_t r : resetting) TakeNextSeed(ids[r]);
+
+  PrepareOutput(ids, out);
+  std::vector<uint8_t> finished(n, 0);
+  std::vector<EpisodeMetrics> closed(n);  // the episode an autoreset closes
+  threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
+    for (int b = begin; b < end; ++b) {
+      Env& env = *envs_[ids[b]];
+      StepBuffers view{out->obs.data() + b * a * d, out->reward.data() + b * a,
+                       out->terminated.data() + b * a, out->truncated.data() + b * a,
+                       out->active.data() + b * a};
+      if (env.episode_over()) {
+        closed[b] = env.metrics();
+        env.ResetToScenario(scenarios_[b], view);
+        out->autoreset[b] = 1;
+      } else {
+        env.Step(actions + b * per_env, view);  // validated above: cannot fail
+        finished[b] = env.episode_over();
+      }
+      WriteState(b, env, out);
+    }
+  });
+  for (size_t b = 0; b < n; ++b) {
+    if (out->autoreset[b]) out->episodes.push_back({ids[b], true, closed[b]});
+    if (finished[b]) out->episodes.push_back({ids[b], false, envs_[ids[b]]->metrics()});
+  }
+  return Status::Ok();
+}
+
+}  // namespace atcsim

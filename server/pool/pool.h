@@ -1,0 +1,91 @@
+// Many env instances of one config, stepped as a batch in parallel into pre-allocated buffers,
+// with autoreset. Each env owns its seed sequence, so results do not depend on the thread count
+// or on how requests split the envs.
+#ifndef ATCSIM_SERVER_POOL_POOL_H_
+#define ATCSIM_SERVER_POOL_POOL_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "server/env/env.h"
+#include "server/pool/thread_pool.h"
+
+namespace atcsim {
+
+// A finished episode as reported in a batch: once in the step where it ends, and again in the
+// step whose autoreset closes it (closed_by_autoreset), as the protocol promises both.
+struct FinishedEpisode {
+  uint32_t env_id = 0;
+  bool closed_by_autoreset = false;
+  EpisodeMetrics metrics;
+};
+
+// Output of one batched call, for B envs in request order. Owned by the pool and reused across
+// calls, so steady-state stepping allocates nothing.
+struct BatchResult {
+  std::vector<uint32_t> env_ids;
+  std::vector<float> obs;                 // [B, A, obs_dim]
+  std::vector<float> reward;              // [B, A]
+  std::vector<uint8_t> terminated;        // [B, A]
+  std::vector<uint8_t> truncated;         // [B, A]
+  std::vector<uint8_t> active;            // [B, A]
+  std::vector<uint8_t> autoreset;         // [B]
+  std::vector<double> state;              // [B, A, 4] x, y, heading, present (with_state only)
+  std::vector<FinishedEpisode> episodes;  // in request order
+};
+
+// How a Reset picks scenarios; at most one of seeds / scenario set is given.
+struct ResetSpec {
+  std::vector<uint64_t> seeds;  // one per env id
+  bool use_scenario_set = false;
+  ScenarioSet scenario_set = ScenarioSet::kTest;
+  std::vector<uint64_t> scenario_indices;  // one per env id
+};
+
+// A batch of identical envs.
+class Pool {
+ public:
+  // Builds num_envs envs. seeds, if not empty, holds one first-episode seed per env; otherwise
+  // they derive from base_seed. Checks the config and that its first scenario can be generated.
+  static Status Create(const EnvConfig& config, int num_envs, const std::vector<uint64_t>& seeds,
+                       uint64_t base_seed, bool with_state, std::unique_ptr<Pool>* out);
+
+  // The shared spec and config.
+  const EnvSpec& spec() const { return envs_[0]->spec(); }
+  const EnvConfig& config() const { return envs_[0]->config(); }
+  // Number of envs.
+  int num_envs() const { return static_cast<int>(envs_.size()); }
+  // Whether batches carry the aircraft state.
+  bool with_state() const { return with_state_; }
+  // The env at an id (for tests and tools).
+  const Env& env(int id) const { return *envs_[id]; }
+
+  // Resets the given envs (empty: all). All-or-nothing: on error no env changes.
+  Status Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& spec, ThreadPool* threads,
+               BatchResult* out);
+
+  // Steps the given envs (empty: all) with actions [B, A, action_dim]. An env whose episode has
+  // ended is reset instead (autoreset[b] = 1) and its action ignored. All-or-nothing: every id,
+  // the action count and every value are checked before any env moves.
+  Status Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
+              ThreadPool* threads, BatchResult* out);
+
+ private:
+  Pool(std::vector<std::unique_ptr<Env>> envs, std::vector<uint64_t> next_seeds, bool with_state);
+  Status ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32_t>* ids) const;
+  void PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const;
+  void WriteState(int b, const Env& env, BatchResult* out) const;
+  uint64_t TakeNextSeed(int env_id);
+
+  std::vector<std::unique_ptr<Env>> envs_;
+  std::vector<uint64_t> next_seeds_;  // seed of each env's next automatic episode
+  bool with_state_;
+  std::vector<Scenario> scenarios_;  // scratch: pre-generated scenarios
+  std::vector<Status> statuses_;     // scratch: per-env results
+};
+
+}  // namespace atcsim
+
+#endif  // ATCSIM_SERVER_POOL_POOL_H_

@@ -1,0 +1,120 @@
+#include "server/service/codec.h"
+
+#include <cstring>
+
+namespace atcsim {
+namespace {
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
+              "tensor blobs are little-endian; a big-endian host needs byte swapping here");
+
+template <typename T>
+void FillTensor(v1::DType dtype, const std::vector<int64_t>& shape, const std::vector<T>& data,
+                v1::Tensor* out) {
+  out->set_dtype(dtype);
+  out->clear_shape();
+  for (int64_t d : shape) out->add_shape(d);
+  out->set_data(data.data(), data.size() * sizeof(T));
+}
+
+void MetricsToProto(const FinishedEpisode& e, v1::EpisodeMetrics* out) {
+  const EpisodeMetrics& m = e.metrics;
+  out->set_env_id(e.env_id);
+  out->set_seed(m.seed);
+  out->set_num_aircraft(m.num_aircraft);
+  out->set_intrusions(m.intrusions);
+  out->set_actions(m.actions);
+  for (int32_t v : m.actions_per_aircraft) out->add_actions_per_aircraft(v);
+  out->set_distance_overhead(m.distance_overhead);
+  out->set_steps(m.steps);
+  out->set_aircraft_exited(m.aircraft_exited);
+  out->set_episode_return(m.episode_return);
+  out->set_terminated(m.terminated);
+  out->set_truncated(m.truncated);
+  out->set_closed_by_autoreset(e.closed_by_autoreset);
+}
+
+}  // namespace
+
+Status EnvConfigFromProto(const v1::EnvConfig& in, EnvConfig* out) {
+  EnvConfig c;
+  ATCSIM_RETURN_IF_ERROR(MakeEnvConfig(in.env(), &c));
+  if (in.has_num_aircraft()) c.scenario.num_aircraft = in.num_aircraft();
+  if (in.has_num_neighbours()) c.num_neighbours = in.num_neighbours();
+  if (in.has_termination()) {
+    ATCSIM_RETURN_IF_ERROR(ParseTerminationMode(in.termination(), &c.termination));
+  }
+  // Map order is unspecified; apply in sorted order so the result never depends on it.
+  std::vector<std::pair<std::string, double>> params(in.params().begin(), in.params().end());
+  std::sort(params.begin(), params.end());
+  for (const auto& [name, value] : params) ATCSIM_RETURN_IF_ERROR(SetConfigParam(name, value, &c));
+  ATCSIM_RETURN_IF_ERROR(ValidateEnvConfig(c));
+  *out = c;
+  return Status::Ok();
+}
+
+void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* out) {
+  out->set_env(spec.env_name);
+  out->set_num_agents(spec.num_agents);
+  out->set_obs_dim(spec.obs_dim);
+  for (const FeatureSpec& f : spec.obs_features) {
+    v1::Feature* p = out->add_obs_features();
+    p->set_name(f.name);
+    p->set_unit(f.unit);
+    p->set_is_flag(f.is_flag);
+  }
+  out->set_action_dim(spec.action_dim);
+  for (const std::string& name : spec.action_names) out->add_action_names(name);
+  out->set_action_low(spec.action_low);
+  out->set_action_high(spec.action_high);
+  out->set_max_steps(spec.max_steps);
+  out->set_step_s(spec.step_s);
+  out->set_termination(TerminationModeName(config.termination));
+  for (const auto& [name, value] : ListConfigParams(config)) {
+    (*out->mutable_resolved_params())[name] = value;
+  }
+}
+
+void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out) {
+  const int64_t b = static_cast<int64_t>(in.env_ids.size()), a = spec.num_agents;
+  for (uint32_t id : in.env_ids) out->add_env_ids(id);
+  FillTensor(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, out->mutable_obs());
+  FillTensor(v1::FLOAT32, {b, a}, in.reward, out->mutable_reward());
+  FillTensor(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated());
+  FillTensor(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated());
+  FillTensor(v1::UINT8, {b, a}, in.active, out->mutable_active());
+  FillTensor(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset());
+  if (!in.state.empty()) FillTensor(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state());
+  for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
+}
+
+Status DecodeActions(const v1::Tensor& t, size_t envs, const EnvSpec& spec,
+                     std::vector<float>* out) {
+  if (t.dtype() != v1::FLOAT32) {
+    return InvalidField("actions.dtype", v1::DType_Name(t.dtype()), "must be FLOAT32");
+  }
+  const int64_t want[3] = {static_cast<int64_t>(envs), spec.num_agents, spec.action_dim};
+  std::string got;
+  for (int i = 0; i < t.shape_size(); ++i) got += (i ? "," : "") + std::to_string(t.shape(i));
+  if (t.shape_size() != 3 || t.shape(0) != want[0] || t.shape(1) != want[1] ||
+      t.shape(2) != want[2]) {
+    return InvalidField("actions.shape", "[" + got + "]",
+                        "must be [" + std::to_string(want[0]) + "," + std::to_string(want[1]) +
+                            "," + std::to_string(want[2]) + "] (envs, agents, action_dim)");
+  }
+  const size_t count = envs * spec.num_agents * spec.action_dim;
+  if (t.data().size() != count * sizeof(float)) {
+    return InvalidField("actions.data.size", t.data().size(),
+                        "must be " + std::to_string(count * sizeof(float)) + " bytes");
+  }
+  out->resize(count);
+  if (count) std::memcpy(out->data(), t.data().data(), count * sizeof(float));
+  return Status::Ok();
+}
+
+void StatusToProto(const Status& status, v1::Status* out) {
+  out->set_code(static_cast<v1::StatusCode>(status.code()));
+  out->set_message(status.message());
+}
+
+}  // namespace atcsim

@@ -1,0 +1,122 @@
+#include "server/service/server.h"
+
+#include <chrono>
+#include <cstdio>
+#include <vector>
+#include <zmq.hpp>
+
+namespace atcsim {
+namespace {
+
+double NowSeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::string Hex(const std::string& bytes) {
+  static const char* kDigits = "0123456789abcdef";
+  std::string out;
+  for (unsigned char c : bytes) {
+    out += kDigits[c >> 4];
+    out += kDigits[c & 15];
+  }
+  return out;
+}
+
+}  // namespace
+
+struct Server::Sockets {
+  zmq::context_t context{1};
+  zmq::socket_t router{context, zmq::socket_type::router};
+};
+
+Server::Server(const ServiceOptions& options)
+    : sockets_(std::make_unique<Sockets>()), service_(options) {
+  // A hard guard far above the reply-with-an-error limit: zmq drops such peers before the
+  // message is buffered whole.
+  const int64_t hard_limit = static_cast<int64_t>(options.max_request_bytes) * 2 + (1 << 20);
+  sockets_->router.set(zmq::sockopt::maxmsgsize, hard_limit);
+  sockets_->router.set(zmq::sockopt::linger, 0);
+  // Replies to a client that vanished are dropped instead of blocking the loop.
+  sockets_->router.set(zmq::sockopt::router_mandatory, 0);
+  sockets_->router.set(zmq::sockopt::sndhwm, 10000);
+}
+
+Server::~Server() = default;
+
+Status Server::Bind(const std::string& endpoint, std::string* bound) {
+  std::string target = endpoint;
+  if (target.rfind("tcp://", 0) == 0 && target.size() > 2 &&
+      target.compare(target.size() - 2, 2, ":0") == 0) {
+    target = target.substr(0, target.size() - 1) + "*";
+  }
+  try {
+    sockets_->router.bind(target);
+    *bound = sockets_->router.get(zmq::sockopt::last_endpoint);
+  } catch (const zmq::error_t& e) {
+    return Status(StatusCode::kInvalidArgument, "--bind=" + endpoint + ": " + e.what());
+  }
+  return Status::Ok();
+}
+
+void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
+  zmq::socket_t& router = sockets_->router;
+  double last_reclaim = NowSeconds();
+  std::vector<zmq::message_t> frames;
+  while (!stop.load()) {
+    zmq::pollitem_t item{router.handle(), 0, ZMQ_POLLIN, 0};
+    try {
+      zmq::poll(&item, 1, std::chrono::milliseconds(poll_ms));
+    } catch (const zmq::error_t& e) {
+      if (e.num() == EINTR) continue;  // a signal: the loop condition decides
+      std::fprintf(stderr, "atcsim-server: poll failed: %s\n", e.what());
+      break;
+    }
+    const double now = NowSeconds();
+    if (now - last_reclaim >= 1.0) {
+      const int reclaimed = service_.ReclaimIdle(now);
+      if (reclaimed > 0)
+        std::fprintf(stderr, "atcsim-server: reclaimed %d idle pool(s)\n", reclaimed);
+      last_reclaim = now;
+    }
+    if (!(item.revents & ZMQ_POLLIN)) continue;
+    // Drain what is queued, then poll again.
+    for (;;) {
+      frames.clear();
+      try {
+        zmq::message_t frame;
+        if (!router.recv(frame, zmq::recv_flags::dontwait)) break;
+        frames.push_back(std::move(frame));
+        while (frames.back().more()) {
+          zmq::message_t more;
+          (void)router.recv(more, zmq::recv_flags::none);
+          frames.push_back(std::move(more));
+        }
+      } catch (const zmq::error_t& e) {
+        if (e.num() == EINTR) break;
+        std::fprintf(stderr, "atcsim-server: receive failed: %s\n", e.what());
+        break;
+      }
+      const std::string identity = frames[0].to_string();
+      std::string reply;
+      if (frames.size() != 2) {
+        // A DEALER sends exactly one payload frame; anything else is not our protocol.
+        std::fprintf(stderr, "atcsim-server: client %s sent %zu frames, expected 1; refused\n",
+                     Hex(identity).c_str(), frames.size() - 1);
+        reply = service_.ErrorResponse(
+            0, Status(StatusCode::kProtocol,
+                      "expected one frame per request, got " + std::to_string(frames.size() - 1)));
+      } else {
+        reply = service_.Handle(identity, frames[1].data(), frames[1].size(), NowSeconds());
+      }
+      try {
+        router.send(zmq::buffer(identity), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+        router.send(zmq::buffer(reply), zmq::send_flags::dontwait);
+      } catch (const zmq::error_t& e) {
+        std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),
+                     e.what());
+      }
+    }
+  }
+}
+
+}  // namespace atcsim

@@ -1,0 +1,36 @@
+// The ZeroMQ front end: one ROUTER socket, one request at a time handed to the Service, idle
+// pools reclaimed between requests, and a clean stop on request (SIGINT/SIGTERM in main.cc).
+#ifndef ATCSIM_SERVER_SERVICE_SERVER_H_
+#define ATCSIM_SERVER_SERVICE_SERVER_H_
+
+#include <atomic>
+#include <memory>
+#include <string>
+
+#include "server/service/service.h"
+
+namespace atcsim {
+
+// Owns the socket and the service.
+class Server {
+ public:
+  // Prepares a server; nothing is bound yet.
+  explicit Server(const ServiceOptions& options);
+  ~Server();
+
+  // Binds the ROUTER socket. "tcp://host:0" asks for an ephemeral port, as does "tcp://host:*".
+  // On success `bound` holds the endpoint actually bound.
+  Status Bind(const std::string& endpoint, std::string* bound);
+
+  // Serves until `stop` becomes true (checked at least every poll_ms milliseconds).
+  void Run(const std::atomic<bool>& stop, int poll_ms = 100);
+
+ private:
+  struct Sockets;
+  std::unique_ptr<Sockets> sockets_;
+  Service service_;
+};
+
+}  // namespace atcsim
+
+#endif  // ATCSIM_SERVER_SERVICE_SERVER_H_

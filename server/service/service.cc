@@ -1,0 +1,207 @@
+#include "server/service/service.h"
+
+#include <limits>
+
+#include "server/service/codec.h"
+
+namespace atcsim {
+
+Service::Service(const ServiceOptions& options)
+    : options_(options), threads_(std::max(1, options.threads)) {}
+
+std::string Service::ErrorResponse(uint64_t request_id, const Status& status) {
+  ++errors_;
+  v1::Response response;
+  response.set_request_id(request_id);
+  StatusToProto(status, response.mutable_status());
+  return response.SerializeAsString();
+}
+
+std::string Service::Handle(const std::string& client, const void* data, size_t size,
+                            double now_s) {
+  if (start_s_ < 0) start_s_ = now_s;
+  ++requests_;
+  if (size > options_.max_request_bytes) {
+    return ErrorResponse(
+        0, Status(StatusCode::kResourceExhausted, "request of " + std::to_string(size) +
+                                                      " bytes is over the limit of " +
+                                                      std::to_string(options_.max_request_bytes)));
+  }
+  v1::Request request;
+  if (size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
+      !request.ParseFromArray(data, static_cast<int>(size))) {
+    return ErrorResponse(
+        0, Status(StatusCode::kProtocol, "the request is not a valid atcsim.v1.Request message"));
+  }
+  if (request.protocol_version() != kProtocolVersion) {
+    return ErrorResponse(
+        request.request_id(),
+        Status(StatusCode::kProtocol,
+               "protocol_version=" + std::to_string(request.protocol_version()) +
+                   ": this server speaks version " + std::to_string(kProtocolVersion)));
+  }
+  v1::Response response;
+  response.set_request_id(request.request_id());
+  Status status = Dispatch(client, request, now_s, &response);
+  if (!status.ok()) return ErrorResponse(request.request_id(), status);
+  StatusToProto(status, response.mutable_status());
+  return response.SerializeAsString();
+}
+
+Status Service::FindPool(const std::string& client, uint64_t pool_id, PoolEntry** entry) {
+  auto it = pools_.find(pool_id);
+  // Another client's pool is reported as unknown: pools are private to the client that made them.
+  if (it == pools_.end() || it->second.owner != client) {
+    return Status(StatusCode::kNotFound, "pool_id=" + std::to_string(pool_id) + ": no such pool");
+  }
+  *entry = &it->second;
+  return Status::Ok();
+}
+
+Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req, double now_s,
+                           v1::MakeResponse* out) {
+  if (!req.has_config()) return Status(StatusCode::kInvalidArgument, "make.config is missing");
+  EnvConfig config;
+  ATCSIM_RETURN_IF_ERROR(EnvConfigFromProto(req.config(), &config));
+  if (req.num_envs() < 1) return InvalidField("make.num_envs", req.num_envs(), "must be >= 1");
+  if (req.num_envs() > options_.max_envs_per_pool) {
+    return Status(StatusCode::kResourceExhausted,
+                  "make.num_envs=" + std::to_string(req.num_envs()) + ": over the cap of " +
+                      std::to_string(options_.max_envs_per_pool) + " envs per pool");
+  }
+  const uint32_t aircraft = config.scenario.num_aircraft;
+  if (aircraft > options_.max_aircraft) {
+    return Status(StatusCode::kResourceExhausted,
+                  "config.num_aircraft=" + std::to_string(aircraft) + ": over the cap of " +
+                      std::to_string(options_.max_aircraft));
+  }
+  if (total_envs_ + req.num_envs() > options_.max_total_envs ||
+      total_aircraft_ + uint64_t{req.num_envs()} * aircraft > options_.max_total_aircraft) {
+    return Status(StatusCode::kResourceExhausted,
+                  "make.num_envs=" + std::to_string(req.num_envs()) +
+                      ": the server is at its cap of envs or aircraft in all pools");
+  }
+  uint32_t owned = 0;
+  for (const auto& [id, entry] : pools_) owned += entry.owner == client;
+  if (owned >= options_.max_pools_per_client) {
+    return Status(StatusCode::kResourceExhausted,
+                  "this client already holds " + std::to_string(owned) + " pools (the cap)");
+  }
+  std::vector<uint64_t> seeds(req.seeds().begin(), req.seeds().end());
+  std::unique_ptr<Pool> pool;
+  ATCSIM_RETURN_IF_ERROR(
+      Pool::Create(config, req.num_envs(), seeds, req.base_seed(), req.with_state(), &pool));
+  const uint64_t id = next_pool_id_++;
+  out->set_pool_id(id);
+  EnvSpecToProto(pool->spec(), pool->config(), out->mutable_spec());
+  total_envs_ += req.num_envs();
+  total_aircraft_ += uint64_t{req.num_envs()} * aircraft;
+  PoolEntry& entry = pools_[id];
+  entry.owner = client;
+  entry.pool = std::move(pool);
+  entry.last_used_s = now_s;
+  return Status::Ok();
+}
+
+Status Service::Dispatch(const std::string& client, const v1::Request& request, double now_s,
+                         v1::Response* response) {
+  switch (request.body_case()) {
+    case v1::Request::kHello: {
+      v1::HelloResponse* out = response->mutable_hello();
+      out->set_protocol_version(kProtocolVersion);
+      out->set_server_version(kServerVersion);
+      for (const char* c : {"autoreset", "scenario_sets", "state", "params"}) {
+        out->add_capabilities(c);
+      }
+      for (const std::string& name : EnvNames()) out->add_env_names(name);
+      out->set_max_envs_per_pool(options_.max_envs_per_pool);
+      out->set_max_aircraft(options_.max_aircraft);
+      out->set_max_request_bytes(options_.max_request_bytes);
+      return Status::Ok();
+    }
+    case v1::Request::kMake:
+      return HandleMake(client, request.make(), now_s, response->mutable_make());
+    case v1::Request::kReset: {
+      const v1::ResetRequest& req = request.reset();
+      PoolEntry* entry;
+      ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
+      entry->last_used_s = now_s;
+      ResetSpec spec;
+      spec.seeds.assign(req.seeds().begin(), req.seeds().end());
+      if (!req.scenario_set().empty()) {
+        spec.use_scenario_set = true;
+        ATCSIM_RETURN_IF_ERROR(ParseScenarioSet(req.scenario_set(), &spec.scenario_set));
+        spec.scenario_indices.assign(req.scenario_indices().begin(), req.scenario_indices().end());
+      } else if (req.scenario_indices_size() > 0) {
+        return Status(StatusCode::kInvalidArgument, "reset.scenario_indices needs scenario_set");
+      }
+      std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+      ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
+      BatchToProto(entry->result, entry->pool->spec(), response->mutable_reset());
+      return Status::Ok();
+    }
+    case v1::Request::kStep: {
+      const v1::StepRequest& req = request.step();
+      PoolEntry* entry;
+      ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
+      entry->last_used_s = now_s;
+      const size_t envs = req.env_ids_size() ? req.env_ids_size() : entry->pool->num_envs();
+      std::vector<float> actions;
+      ATCSIM_RETURN_IF_ERROR(DecodeActions(req.actions(), envs, entry->pool->spec(), &actions));
+      std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+      ATCSIM_RETURN_IF_ERROR(
+          entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
+      env_steps_ += envs;
+      for (uint8_t a : entry->result.active) agent_steps_ += a;
+      BatchToProto(entry->result, entry->pool->spec(), response->mutable_step());
+      return Status::Ok();
+    }
+    case v1::Request::kClose: {
+      PoolEntry* entry;
+      ATCSIM_RETURN_IF_ERROR(FindPool(client, request.close().pool_id(), &entry));
+      total_envs_ -= entry->pool->num_envs();
+      total_aircraft_ -= uint64_t(entry->pool->num_envs()) * entry->pool->spec().num_agents;
+      pools_.erase(request.close().pool_id());
+      response->mutable_close();
+      return Status::Ok();
+    }
+    case v1::Request::kStats:
+      FillStats(response->mutable_stats(), now_s);
+      return Status::Ok();
+    case v1::Request::BODY_NOT_SET:
+      break;
+  }
+  return Status(StatusCode::kProtocol,
+                "the request has no body (hello, make, reset, step, "
+                "close or stats)");
+}
+
+int Service::ReclaimIdle(double now_s) {
+  int reclaimed = 0;
+  for (auto it = pools_.begin(); it != pools_.end();) {
+    if (now_s - it->second.last_used_s > options_.idle_timeout_s) {
+      total_envs_ -= it->second.pool->num_envs();
+      total_aircraft_ -= uint64_t(it->second.pool->num_envs()) * it->second.pool->spec().num_agents;
+      it = pools_.erase(it);
+      ++reclaimed;
+    } else {
+      ++it;
+    }
+  }
+  reclaimed_ += reclaimed;
+  return reclaimed;
+}
+
+void Service::FillStats(v1::StatsResponse* out, double now_s) const {
+  out->set_pools(pools_.size());
+  out->set_envs(total_envs_);
+  out->set_requests(requests_);
+  out->set_errors(errors_);
+  out->set_env_steps(env_steps_);
+  out->set_agent_steps(agent_steps_);
+  out->set_pools_reclaimed(reclaimed_);
+  out->set_uptime_s(start_s_ < 0 ? 0 : now_s - start_s_);
+  out->set_threads(threads_.num_threads());
+}
+
+}  // namespace atcsim

@@ -1,0 +1,82 @@
+// The request handler: decodes one request, checks it against the caps, runs it on the pools and
+// encodes the response. No sockets here (server.h owns them), so tests drive it directly.
+#ifndef ATCSIM_SERVER_SERVICE_SERVICE_H_
+#define ATCSIM_SERVER_SERVICE_SERVICE_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "atcsim/v1/atcsim.pb.h"
+#include "server/pool/pool.h"
+#include "server/pool/thread_pool.h"
+
+namespace atcsim {
+
+// The wire protocol version this build speaks.
+inline constexpr uint32_t kProtocolVersion = 1;
+// The server's version string.
+inline constexpr const char* kServerVersion = "atcsim 0.1.0";
+
+// Limits and resources of a service; every cap is a flag of atcsim-server.
+struct ServiceOptions {
+  int threads = 1;  // worker threads stepping a batch
+  uint32_t max_envs_per_pool = 4096;
+  uint64_t max_total_envs = 65536;          // over all pools of all clients
+  uint32_t max_aircraft = 1000;             // per env
+  uint64_t max_total_aircraft = 4'000'000;  // envs x aircraft over all pools
+  uint32_t max_pools_per_client = 256;
+  uint64_t max_request_bytes = 64ull << 20;
+  double idle_timeout_s = 600;  // a pool untouched this long is reclaimed
+};
+
+// Serves requests from many clients, each identified by an opaque id (the ROUTER identity).
+class Service {
+ public:
+  // Starts the worker threads.
+  explicit Service(const ServiceOptions& options);
+
+  // Handles one request payload from `client` at time `now_s` (seconds, any monotonic origin)
+  // and returns the serialised Response. Never throws; bad input yields an error status and
+  // leaves every pool as it was.
+  std::string Handle(const std::string& client, const void* data, size_t size, double now_s);
+
+  // Builds the serialised error response for a payload that could not be read at all.
+  std::string ErrorResponse(uint64_t request_id, const Status& status);
+
+  // Closes pools not used for longer than the idle timeout; returns how many.
+  int ReclaimIdle(double now_s);
+
+  // Number of live pools (all clients).
+  size_t num_pools() const { return pools_.size(); }
+  // The options in force.
+  const ServiceOptions& options() const { return options_; }
+
+ private:
+  struct PoolEntry {
+    std::string owner;
+    std::unique_ptr<Pool> pool;
+    double last_used_s = 0;
+    BatchResult result;  // reused output buffers
+  };
+
+  Status Dispatch(const std::string& client, const v1::Request& request, double now_s,
+                  v1::Response* response);
+  Status HandleMake(const std::string& client, const v1::MakeRequest& req, double now_s,
+                    v1::MakeResponse* out);
+  Status FindPool(const std::string& client, uint64_t pool_id, PoolEntry** entry);
+  void FillStats(v1::StatsResponse* out, double now_s) const;
+
+  const ServiceOptions options_;
+  ThreadPool threads_;
+  std::map<uint64_t, PoolEntry> pools_;
+  uint64_t next_pool_id_ = 1;
+  uint64_t total_envs_ = 0, total_aircraft_ = 0;
+  uint64_t requests_ = 0, errors_ = 0, env_steps_ = 0, agent_steps_ = 0, reclaimed_ = 0;
+  double start_s_ = -1;
+};
+
+}  // namespace atcsim
+
+#endif  // ATCSIM_SERVER_SERVICE_SERVICE_H_

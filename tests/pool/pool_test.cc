@@ -1,0 +1,160 @@
+#include "server/pool/pool.h"
+
+#include <catch2/catch.hpp>
+#include <cstring>
+
+#include "server/core/rng.h"
+#include "server/tools/run_episode.h"
+
+namespace atcsim {
+namespace {
+
+EnvConfig Config(const std::string& name, int m) {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig(name, &c).ok());
+  c.scenario.num_aircraft = m;
+  return c;
+}
+
+// Steps every env with seeded random actions for `steps` steps; returns a digest of all output.
+uint64_t Rollout(Pool* pool, ThreadPool* threads, int steps) {
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, threads, &r).ok());
+  Rng rng(3);
+  const size_t n = pool->num_envs() * pool->spec().num_agents * pool->spec().action_dim;
+  std::vector<float> actions(n);
+  uint64_t h = 1469598103934665603ULL;
+  auto mix = [&h](const void* p, size_t bytes) {
+    const unsigned char* c = static_cast<const unsigned char*>(p);
+    for (size_t i = 0; i < bytes; ++i) h = (h ^ c[i]) * 1099511628211ULL;
+  };
+  for (int s = 0; s < steps; ++s) {
+    for (float& a : actions) a = static_cast<float>(rng.Uniform(-1, 1));
+    REQUIRE(pool->Step({}, actions.data(), actions.size(), threads, &r).ok());
+    mix(r.obs.data(), r.obs.size() * 4);
+    mix(r.reward.data(), r.reward.size() * 4);
+    mix(r.terminated.data(), r.terminated.size());
+    mix(r.autoreset.data(), r.autoreset.size());
+    for (const FinishedEpisode& e : r.episodes) mix(&e.metrics.intrusions, 8);
+  }
+  return h;
+}
+
+TEST_CASE("Results are identical whatever the thread count") {
+  uint64_t reference = 0;
+  for (int threads : {1, 2, 4}) {
+    ThreadPool tp(threads);
+    std::unique_ptr<Pool> pool;
+    REQUIRE(Pool::Create(Config("SA", 10), 16, {}, 42, false, &pool).ok());
+    // 400 steps: every env finishes at least one episode and autoresets.
+    const uint64_t h = Rollout(pool.get(), &tp, 400);
+    if (threads == 1) reference = h;
+    CHECK(h == reference);
+  }
+}
+
+TEST_CASE("A pool env matches a standalone env with the same seed") {
+  ThreadPool tp(2);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("PL5", 8), 3, {11, 22, 33}, 0, false, &pool).ok());
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(Config("PL5", 8), &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->Reset(22, b.view()).ok());
+  const size_t per_env = b.obs.size();
+  CHECK(std::memcmp(r.obs.data() + per_env, b.obs.data(), per_env * 4) == 0);
+}
+
+TEST_CASE("Autoreset: the step after the end resets, ignores the action, reports metrics") {
+  ThreadPool tp(1);
+  EnvConfig c = Config("PA", 4);
+  c.max_time_s = 10;  // two steps
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(c, 2, {1, 2}, 0, true, &pool).ok());
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
+  std::vector<float> a(2 * 4, 0.0f);
+  REQUIRE(pool->Step({}, a.data(), a.size(), &tp, &r).ok());
+  CHECK(r.episodes.empty());
+  REQUIRE(pool->Step({}, a.data(), a.size(), &tp, &r).ok());
+  REQUIRE(r.episodes.size() == 2);
+  CHECK_FALSE(r.episodes[0].closed_by_autoreset);
+  CHECK(r.episodes[0].metrics.truncated);
+  CHECK(r.episodes[0].metrics.steps == 2);
+  CHECK(r.truncated[0] == 1);
+  std::fill(a.begin(), a.end(), 1.0f);  // ignored
+  REQUIRE(pool->Step({1}, a.data(), 4, &tp, &r).ok());
+  CHECK(r.autoreset == std::vector<uint8_t>{1});
+  REQUIRE(r.episodes.size() == 1);
+  CHECK(r.episodes[0].closed_by_autoreset);
+  CHECK(r.episodes[0].env_id == 1);
+  CHECK(r.active == std::vector<uint8_t>(4, 1));
+  CHECK(pool->env(1).metrics().steps == 0);
+  CHECK(pool->env(1).metrics().actions == 0);  // the all-turn action was not executed
+  CHECK(r.state.size() == 4 * 4);
+  CHECK(r.state[3] == 1.0);  // present flag
+}
+
+TEST_CASE("Pool calls are all-or-nothing") {
+  ThreadPool tp(2);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("SA", 5), 4, {}, 7, false, &pool).ok());
+  BatchResult r;
+  std::vector<float> a(4 * 5 * 2, -1.0f);
+  CHECK(pool->Step({}, a.data(), a.size(), &tp, &r).code() == StatusCode::kFailedPrecondition);
+  REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
+  const std::vector<float> obs = r.obs;
+  SECTION("one bad action refuses the batch") {
+    a[4 * 5 * 2 - 1] = NAN;
+    Status s = pool->Step({}, a.data(), a.size(), &tp, &r);
+    CHECK_THAT(s.message(), Catch::Contains("env 3"));
+    for (int e = 0; e < 4; ++e) CHECK(pool->env(e).metrics().steps == 0);
+  }
+  SECTION("unknown and duplicate ids") {
+    CHECK(pool->Step({0, 9}, a.data(), 20, &tp, &r).code() == StatusCode::kNotFound);
+    CHECK_THAT(pool->Step({1, 1}, a.data(), 20, &tp, &r).message(), Catch::Contains("twice"));
+  }
+  SECTION("wrong action count") {
+    CHECK_THAT(pool->Step({}, a.data(), 7, &tp, &r).message(), Catch::Contains("actions.size=7"));
+  }
+  SECTION("reset with the wrong number of seeds") {
+    ResetSpec rs;
+    rs.seeds = {1, 2};
+    CHECK_THAT(pool->Reset({}, rs, &tp, &r).message(), Catch::Contains("seeds.size=2"));
+  }
+  SECTION("reset to an index past the test set") {
+    ResetSpec rs;
+    rs.use_scenario_set = true;
+    rs.scenario_indices = {0, 1, 2, 1000};
+    CHECK_THAT(pool->Reset({}, rs, &tp, &r).message(), Catch::Contains("scenario_indices[3]"));
+  }
+  CHECK(r.obs == obs);  // the output buffers were not touched either
+}
+
+TEST_CASE("Reset to the test set gives the set's scenarios") {
+  ThreadPool tp(1);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("SA", 10), 2, {}, 0, false, &pool).ok());
+  ResetSpec rs;
+  rs.use_scenario_set = true;
+  rs.scenario_indices = {5, 6};
+  BatchResult r;
+  REQUIRE(pool->Reset({}, rs, &tp, &r).ok());
+  uint64_t seed;
+  REQUIRE(ScenarioSeed(ScenarioSet::kTest, 10, 6, &seed).ok());
+  CHECK(pool->env(1).scenario().seed == seed);
+}
+
+TEST_CASE("Pool creation refuses bad configs and unmeetable densities") {
+  std::unique_ptr<Pool> pool;
+  CHECK(Pool::Create(Config("SA", 5), 0, {}, 0, false, &pool).code() ==
+        StatusCode::kInvalidArgument);
+  CHECK(Pool::Create(Config("SA", 300), 1, {}, 0, false, &pool).code() == StatusCode::kUnavailable);
+  CHECK(Pool::Create(Config("SA", 5), 2, {1}, 0, false, &pool).code() ==
+        StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace atcsim

@@ -1,0 +1,97 @@
+#include "server/service/server.h"
+
+#include <catch2/catch.hpp>
+#include <thread>
+#include <zmq.hpp>
+
+#include "tests/service/service_test_util.h"
+
+namespace atcsim {
+namespace {
+
+using testing::MakeRequest;
+using testing::NewRequest;
+
+// A server on tcp://127.0.0.1:* in a background thread, stopped on destruction.
+struct RunningServer {
+  std::atomic<bool> stop{false};
+  Server server{ServiceOptions{}};
+  std::string endpoint;
+  std::thread thread;
+
+  RunningServer() {
+    REQUIRE(server.Bind("tcp://127.0.0.1:*", &endpoint).ok());
+    thread = std::thread([this] { server.Run(stop, 20); });
+  }
+  ~RunningServer() {
+    stop = true;
+    thread.join();
+  }
+};
+
+// Sends one request frame on a DEALER and waits for the reply.
+v1::Response RoundTrip(zmq::socket_t& dealer, const std::string& payload) {
+  dealer.send(zmq::buffer(payload), zmq::send_flags::none);
+  zmq::message_t reply;
+  REQUIRE(dealer.recv(reply).has_value());
+  v1::Response response;
+  REQUIRE(response.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
+  return response;
+}
+
+TEST_CASE("The server answers over a real socket and survives bad input") {
+  RunningServer rs;
+  CHECK(rs.endpoint.rfind("tcp://127.0.0.1:", 0) == 0);
+  zmq::context_t ctx;
+  zmq::socket_t dealer(ctx, zmq::socket_type::dealer);
+  dealer.set(zmq::sockopt::rcvtimeo, 5000);
+  dealer.set(zmq::sockopt::linger, 0);
+  dealer.connect(rs.endpoint);
+
+  SECTION("hello") {
+    v1::Request r = NewRequest(3);
+    r.mutable_hello();
+    v1::Response resp = RoundTrip(dealer, r.SerializeAsString());
+    CHECK(resp.request_id() == 3);
+    CHECK(resp.hello().protocol_version() == kProtocolVersion);
+  }
+  SECTION("garbage, then a good request") {
+    CHECK(RoundTrip(dealer, "\x08\xff\xff\xff garbage").status().code() == v1::PROTOCOL);
+    CHECK(RoundTrip(dealer, MakeRequest("SA", 5, 1).SerializeAsString()).status().code() == v1::OK);
+  }
+  SECTION("two frames in one message") {
+    dealer.send(zmq::str_buffer("a"), zmq::send_flags::sndmore);
+    dealer.send(zmq::str_buffer("b"), zmq::send_flags::none);
+    zmq::message_t reply;
+    REQUIRE(dealer.recv(reply).has_value());
+    v1::Response resp;
+    REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
+    CHECK(resp.status().code() == v1::PROTOCOL);
+  }
+  SECTION("pipelined requests come back with their ids") {
+    for (uint64_t id = 10; id < 20; ++id) {
+      v1::Request r = NewRequest(id);
+      r.mutable_stats();
+      dealer.send(zmq::buffer(r.SerializeAsString()), zmq::send_flags::none);
+    }
+    for (uint64_t id = 10; id < 20; ++id) {
+      zmq::message_t reply;
+      REQUIRE(dealer.recv(reply).has_value());
+      v1::Response resp;
+      REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
+      CHECK(resp.request_id() == id);
+    }
+  }
+}
+
+TEST_CASE("Binding port 0 picks a free port and a bad endpoint is refused") {
+  Server server{ServiceOptions{}};
+  std::string bound;
+  REQUIRE(server.Bind("tcp://127.0.0.1:0", &bound).ok());
+  CHECK(bound.find(":0") == std::string::npos);
+  Server other{ServiceOptions{}};
+  CHECK_THAT(other.Bind("nonsense://x", &bound).message(), Catch::Contains("nonsense://x"));
+}
+
+}  // namespace
+}  // namespace atcsim

@@ -1,0 +1,159 @@
+#include "server/service/service.h"
+
+#include <catch2/catch.hpp>
+#include <cstring>
+
+#include "tests/service/service_test_util.h"
+
+namespace atcsim {
+namespace {
+
+using testing::Call;
+using testing::MakeRequest;
+using testing::NewRequest;
+using testing::SetActions;
+
+TEST_CASE("Hello reports version, capabilities and envs") {
+  Service service(ServiceOptions{});
+  v1::Request r = NewRequest(9);
+  r.mutable_hello()->set_client_name("test");
+  v1::Response resp = Call(&service, r);
+  CHECK(resp.request_id() == 9);
+  CHECK(resp.status().code() == v1::OK);
+  CHECK(resp.hello().protocol_version() == 1);
+  CHECK(resp.hello().env_names_size() == 5);
+}
+
+TEST_CASE("Make, reset, step and close a pool") {
+  Service service(ServiceOptions{});
+  v1::Response made = Call(&service, MakeRequest("SA", 6, 3));
+  REQUIRE(made.status().code() == v1::OK);
+  const uint64_t pool = made.make().pool_id();
+  CHECK(made.make().spec().num_agents() == 6);
+  CHECK(made.make().spec().obs_dim() == 36);
+
+  v1::Request reset = NewRequest();
+  reset.mutable_reset()->set_pool_id(pool);
+  v1::Response rr = Call(&service, reset);
+  REQUIRE(rr.status().code() == v1::OK);
+  CHECK(rr.reset().obs().data().size() == 3 * 6 * 36 * 4);
+  CHECK(rr.reset().env_ids_size() == 3);
+
+  v1::Request step = NewRequest();
+  step.mutable_step()->set_pool_id(pool);
+  step.mutable_step()->add_env_ids(2);
+  SetActions(step.mutable_step()->mutable_actions(), 1, 6, 2, -1.0f);
+  v1::Response sr = Call(&service, step);
+  REQUIRE(sr.status().code() == v1::OK);
+  CHECK(sr.step().obs().shape_size() == 3);
+  CHECK(sr.step().obs().shape(0) == 1);
+  CHECK(sr.step().env_ids(0) == 2);
+
+  v1::Request stats = NewRequest();
+  stats.mutable_stats();
+  v1::Response st = Call(&service, stats);
+  CHECK(st.stats().pools() == 1);
+  CHECK(st.stats().envs() == 3);
+  CHECK(st.stats().env_steps() == 1);
+  CHECK(st.stats().agent_steps() == 6);
+
+  v1::Request close = NewRequest();
+  close.mutable_close()->set_pool_id(pool);
+  CHECK(Call(&service, close).status().code() == v1::OK);
+  CHECK(service.num_pools() == 0);
+  CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
+}
+
+TEST_CASE("Bad requests get an error naming the problem and change nothing") {
+  ServiceOptions options;
+  options.max_envs_per_pool = 8;
+  options.max_aircraft = 30;
+  options.max_request_bytes = 4096;
+  Service service(options);
+  v1::Response made = Call(&service, MakeRequest("SA", 5, 2));
+  const uint64_t pool = made.make().pool_id();
+  v1::Request reset = NewRequest();
+  reset.mutable_reset()->set_pool_id(pool);
+  REQUIRE(Call(&service, reset).status().code() == v1::OK);
+
+  SECTION("garbage bytes") {
+    const char junk[] = "\xff\xff\xff\xff garbage";
+    v1::Response resp;
+    REQUIRE(resp.ParseFromString(service.Handle("client-a", junk, sizeof junk, 0)));
+    CHECK(resp.status().code() == v1::PROTOCOL);
+  }
+  SECTION("wrong protocol version") {
+    v1::Request r = NewRequest();
+    r.set_protocol_version(7);
+    r.mutable_hello();
+    v1::Response resp = Call(&service, r);
+    CHECK(resp.status().code() == v1::PROTOCOL);
+    CHECK_THAT(resp.status().message(), Catch::Contains("protocol_version=7"));
+  }
+  SECTION("no body") { CHECK(Call(&service, NewRequest()).status().code() == v1::PROTOCOL); }
+  SECTION("unknown pool and another client's pool") {
+    v1::Request r = NewRequest();
+    r.mutable_reset()->set_pool_id(999);
+    CHECK(Call(&service, r).status().code() == v1::NOT_FOUND);
+    CHECK(Call(&service, reset, "client-b").status().code() == v1::NOT_FOUND);
+  }
+  SECTION("unknown env id") {
+    v1::Request r = NewRequest();
+    r.mutable_step()->set_pool_id(pool);
+    r.mutable_step()->add_env_ids(5);
+    SetActions(r.mutable_step()->mutable_actions(), 1, 5, 2, 0.0f);
+    v1::Response resp = Call(&service, r);
+    CHECK(resp.status().code() == v1::NOT_FOUND);
+    CHECK_THAT(resp.status().message(), Catch::Contains("env_ids[0]=5"));
+  }
+  SECTION("wrong shape, dtype, NaN, out of bounds") {
+    v1::Request r = NewRequest();
+    r.mutable_step()->set_pool_id(pool);
+    SetActions(r.mutable_step()->mutable_actions(), 2, 5, 1, 0.0f);
+    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("actions.shape"));
+    SetActions(r.mutable_step()->mutable_actions(), 2, 5, 2, 0.0f);
+    r.mutable_step()->mutable_actions()->set_dtype(v1::UINT8);
+    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("actions.dtype"));
+    SetActions(r.mutable_step()->mutable_actions(), 2, 5, 2, NAN);
+    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("nan"));
+    SetActions(r.mutable_step()->mutable_actions(), 2, 5, 2, 2.0f);
+    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("within [-1, 1]"));
+  }
+  SECTION("over the caps") {
+    CHECK(Call(&service, MakeRequest("SA", 5, 9)).status().code() == v1::RESOURCE_EXHAUSTED);
+    CHECK(Call(&service, MakeRequest("SA", 31, 1)).status().code() == v1::RESOURCE_EXHAUSTED);
+    std::string big(5000, 'x');
+    v1::Response resp;
+    REQUIRE(resp.ParseFromString(service.Handle("client-a", big.data(), big.size(), 0)));
+    CHECK(resp.status().code() == v1::RESOURCE_EXHAUSTED);
+  }
+  SECTION("invalid configs") {
+    v1::Request r = MakeRequest("SA", 1, 1);
+    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("scenario.num_aircraft=1"));
+    r = MakeRequest("ZZ", 5, 1);
+    CHECK(Call(&service, r).status().code() == v1::NOT_FOUND);
+  }
+  // Nothing moved: the pool's envs are still at step 0, and a good request works.
+  CHECK(service.num_pools() == 1);
+  v1::Request step = NewRequest();
+  step.mutable_step()->set_pool_id(pool);
+  SetActions(step.mutable_step()->mutable_actions(), 2, 5, 2, -1.0f);
+  v1::Response ok = Call(&service, step);
+  CHECK(ok.status().code() == v1::OK);
+}
+
+TEST_CASE("Idle pools are reclaimed after the timeout") {
+  ServiceOptions options;
+  options.idle_timeout_s = 10;
+  Service service(options);
+  Call(&service, MakeRequest("SA", 5, 2), "a", 0);
+  Call(&service, MakeRequest("SA", 5, 2), "b", 8);
+  CHECK(service.ReclaimIdle(5) == 0);
+  CHECK(service.ReclaimIdle(11) == 1);
+  CHECK(service.num_pools() == 1);
+  CHECK(service.ReclaimIdle(19) == 1);
+  CHECK(service.num_pools() == 0);
+}
+
+}  // namespace
+}  // namespace atcsim
