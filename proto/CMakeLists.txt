@@ -6,3 +6,19 @@ target_include_directories(atcsim_proto PUBLIC ${PROJECT_BINARY_DIR}/gen)
 target_link_libraries(atcsim_proto PUBLIC protobuf::libprotobuf)
 # Generated code is not ours to keep warning-free.
 target_compile_options(atcsim_proto PRIVATE -Wno-error -w)
+
+# The Python client's copy, written into client_py/atcsim/_proto with the protoc version, so the
+# package always matches this proto file and the compiler that generated it.
+set(ATCSIM_PY_PROTO_DIR ${PROJECT_SOURCE_DIR}/client_py/atcsim/_proto)
+add_custom_command(
+  OUTPUT ${ATCSIM_PY_PROTO_DIR}/atcsim_pb2.py ${ATCSIM_PY_PROTO_DIR}/PROTOC_VERSION
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/gen_py
+  COMMAND protobuf::protoc -I ${CMAKE_CURRENT_SOURCE_DIR}
+          --python_out=${PROJECT_BINARY_DIR}/gen_py atcsim/v1/atcsim.proto
+  COMMAND ${CMAKE_COMMAND} -E copy ${PROJECT_BINARY_DIR}/gen_py/atcsim/v1/atcsim_pb2.py
+          ${ATCSIM_PY_PROTO_DIR}/atcsim_pb2.py
+  COMMAND protobuf::protoc --version > ${ATCSIM_PY_PROTO_DIR}/PROTOC_VERSION
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/atcsim/v1/atcsim.proto
+  COMMENT "Generating the Python protocol module")
+add_custom_target(atcsim_proto_py ALL
+  DEPENDS ${ATCSIM_PY_PROTO_DIR}/atcsim_pb2.py ${ATCSIM_PY_PROTO_DIR}/PROTOC_VERSION)

@@ -72,16 +72,19 @@ void Pool::PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) con
   out->terminated.resize(b * a);
   out->truncated.resize(b * a);
   out->active.resize(b * a);
+  out->present.resize(b * a);
   out->autoreset.assign(b, 0);
   out->state.resize(with_state_ ? b * a * 4 : 0);
   out->episodes.clear();
 }
 
 void Pool::WriteState(int b, const Env& env, BatchResult* out) const {
-  if (!with_state_) return;
   const int a = spec().num_agents;
-  double* s = out->state.data() + static_cast<size_t>(b) * a * 4;
   const Simulator& sim = env.sim();
+  uint8_t* present = out->present.data() + static_cast<size_t>(b) * a;
+  for (int i = 0; i < a; ++i) present[i] = sim.present(i) ? 1 : 0;
+  if (!with_state_) return;
+  double* s = out->state.data() + static_cast<size_t>(b) * a * 4;
   for (int i = 0; i < a; ++i, s += 4) {
     s[0] = sim.x(i);
     s[1] = sim.y(i);

@@ -31,6 +31,7 @@ struct BatchResult {
   std::vector<uint8_t> terminated;        // [B, A]
   std::vector<uint8_t> truncated;         // [B, A]
   std::vector<uint8_t> active;            // [B, A]
+  std::vector<uint8_t> present;           // [B, A] still in the simulation after the call
   std::vector<uint8_t> autoreset;         // [B]
   std::vector<double> state;              // [B, A, 4] x, y, heading, present (with_state only)
   std::vector<FinishedEpisode> episodes;  // in request order
@@ -76,6 +77,7 @@ class Pool {
   Pool(std::vector<std::unique_ptr<Env>> envs, std::vector<uint64_t> next_seeds, bool with_state);
   Status ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32_t>* ids) const;
   void PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const;
+  // Writes the per-aircraft outputs that come from the simulator: present and (optionally) state.
   void WriteState(int b, const Env& env, BatchResult* out) const;
   uint64_t TakeNextSeed(int env_id);
 

@@ -83,6 +83,7 @@ void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out) {
   FillTensor(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated());
   FillTensor(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated());
   FillTensor(v1::UINT8, {b, a}, in.active, out->mutable_active());
+  FillTensor(v1::UINT8, {b, a}, in.present, out->mutable_present());
   FillTensor(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset());
   if (!in.state.empty()) FillTensor(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state());
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());

@@ -1,0 +1,81 @@
+"""A DEALER connection to an atcsim server with request ids, timeouts and pipelining."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Dict
+
+import zmq
+
+from atcsim._proto import pb
+from atcsim.errors import AtcsimError, AtcsimTimeout
+
+PROTOCOL_VERSION = 1
+_BODIES = ("hello", "make", "reset", "step", "close", "stats")
+
+
+class Connection:
+    """One socket to one server. Several requests may be in flight: ``send`` returns a request
+    id and ``recv`` waits for that id's response, keeping others that arrive first."""
+
+    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None):
+        self.endpoint = endpoint
+        self.timeout_s = timeout_s
+        self._context = context or zmq.Context.instance()
+        self._socket = self._context.socket(zmq.DEALER)
+        self._socket.setsockopt(zmq.LINGER, 0)
+        self._socket.connect(endpoint)
+        self._ids = itertools.count(1)
+        self._pending: Dict[int, pb.Response] = {}
+        self._outstanding: set[int] = set()
+
+    def send(self, kind: str, message) -> int:
+        """Sends a request whose body is ``message`` (a ``pb.<Kind>Request``); returns its id."""
+        if kind not in _BODIES:
+            raise ValueError(f"unknown request kind {kind!r}; one of {_BODIES}")
+        request = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=next(self._ids))
+        getattr(request, kind).CopyFrom(message)
+        self._socket.send(request.SerializeToString(), copy=False)
+        self._outstanding.add(request.request_id)
+        return request.request_id
+
+    def send_raw(self, payload: bytes) -> None:
+        """Sends raw bytes (for protocol tests)."""
+        self._socket.send(payload)
+
+    def recv_raw(self, timeout_s: float | None = None) -> pb.Response:
+        """Receives the next response, whatever its id."""
+        timeout = self.timeout_s if timeout_s is None else timeout_s
+        if not self._socket.poll(int(timeout * 1000)):
+            raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s")
+        response = pb.Response()
+        response.ParseFromString(self._socket.recv(copy=False).buffer)
+        return response
+
+    def recv(self, request_id: int, timeout_s: float | None = None):
+        """Waits for the response to ``request_id``; returns its body or raises AtcsimError."""
+        if request_id not in self._outstanding:
+            raise ValueError(f"request {request_id} is not in flight")
+        while request_id not in self._pending:
+            response = self.recv_raw(timeout_s)
+            self._pending[response.request_id] = response
+        response = self._pending.pop(request_id)
+        self._outstanding.discard(request_id)
+        if response.status.code != pb.OK:
+            raise AtcsimError(pb.StatusCode.Name(response.status.code), response.status.message)
+        return getattr(response, response.WhichOneof("body")) if response.WhichOneof("body") else None
+
+    def call(self, kind: str, message):
+        """Sends a request and waits for its response body."""
+        return self.recv(self.send(kind, message))
+
+    def close(self) -> None:
+        """Closes the socket."""
+        if not self._socket.closed:
+            self._socket.close(linger=0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

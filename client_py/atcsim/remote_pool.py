@@ -1,0 +1,125 @@
+"""A pool of envs on a server: make, reset, step (blocking or pipelined), close."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from atcsim._proto import pb
+from atcsim.connection import Connection
+from atcsim.spec import ConfigLike, EnvSpec, config_to_proto
+
+_DTYPES = {pb.FLOAT32: np.float32, pb.UINT8: np.uint8, pb.INT32: np.int32, pb.FLOAT64: np.float64}
+
+
+def tensor_to_numpy(t: "pb.Tensor") -> np.ndarray:
+    """Decodes a tensor without copying (the array is read-only and views the message bytes)."""
+    return np.frombuffer(t.data, dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
+
+
+def numpy_to_tensor(a: np.ndarray, out: "pb.Tensor") -> None:
+    """Encodes a float32 array as little-endian bytes."""
+    a = np.ascontiguousarray(a, dtype="<f4")
+    out.dtype = pb.FLOAT32
+    out.shape[:] = a.shape
+    out.data = a.tobytes()
+
+
+def metrics_to_dict(m: "pb.EpisodeMetrics") -> Dict[str, Any]:
+    """One finished episode's metrics as a plain dict."""
+    return {
+        "env_id": m.env_id, "seed": m.seed, "num_aircraft": m.num_aircraft,
+        "intrusions": m.intrusions, "actions": m.actions,
+        "actions_per_aircraft": list(m.actions_per_aircraft),
+        "distance_overhead": m.distance_overhead, "steps": m.steps,
+        "aircraft_exited": m.aircraft_exited, "episode_return": m.episode_return,
+        "terminated": m.terminated, "truncated": m.truncated,
+        "closed_by_autoreset": m.closed_by_autoreset,
+    }
+
+
+@dataclass
+class Batch:
+    """Decoded results for B envs, in request order."""
+    env_ids: np.ndarray       # [B]
+    obs: np.ndarray           # [B, A, obs_dim] float32
+    reward: np.ndarray        # [B, A] float32
+    terminated: np.ndarray    # [B, A] bool
+    truncated: np.ndarray     # [B, A] bool
+    active: np.ndarray        # [B, A] bool: the slot holds a transition
+    present: np.ndarray       # [B, A] bool: the aircraft is still flying after the call
+    autoreset: np.ndarray     # [B] bool
+    episodes: List[Dict[str, Any]]
+    state: Optional[np.ndarray]  # [B, A, 4] (x, y, heading, present) when made with_state
+
+    @staticmethod
+    def from_proto(b: "pb.Batch") -> "Batch":
+        return Batch(
+            env_ids=np.array(b.env_ids, dtype=np.int64), obs=tensor_to_numpy(b.obs),
+            reward=tensor_to_numpy(b.reward), terminated=tensor_to_numpy(b.terminated).view(bool),
+            truncated=tensor_to_numpy(b.truncated).view(bool),
+            active=tensor_to_numpy(b.active).view(bool),
+            present=tensor_to_numpy(b.present).view(bool),
+            autoreset=tensor_to_numpy(b.autoreset).view(bool),
+            episodes=[metrics_to_dict(m) for m in b.episodes],
+            state=tensor_to_numpy(b.state) if b.HasField("state") else None)
+
+
+class RemotePool:
+    """``num_envs`` envs of one config on the server behind ``connection``."""
+
+    def __init__(self, connection: Connection, config: ConfigLike, num_envs: int,
+                 seeds: Optional[Sequence[int]] = None, base_seed: int = 0,
+                 with_state: bool = False):
+        self.connection = connection
+        request = pb.MakeRequest(config=config_to_proto(config), num_envs=num_envs,
+                                 base_seed=base_seed, with_state=with_state)
+        if seeds is not None:
+            request.seeds.extend(int(s) for s in seeds)
+        made = connection.call("make", request)
+        self.pool_id = made.pool_id
+        self.num_envs = num_envs
+        self.spec = EnvSpec.from_proto(made.spec)
+        self._closed = False
+
+    def reset_async(self, env_ids: Optional[Sequence[int]] = None,
+                    seeds: Optional[Sequence[int]] = None, scenario_set: Optional[str] = None,
+                    scenario_indices: Optional[Sequence[int]] = None) -> int:
+        """Sends a reset; returns the request id for ``wait``."""
+        request = pb.ResetRequest(pool_id=self.pool_id)
+        if env_ids is not None:
+            request.env_ids.extend(int(i) for i in env_ids)
+        if seeds is not None:
+            request.seeds.extend(int(s) for s in seeds)
+        if scenario_set is not None:
+            request.scenario_set = scenario_set
+            request.scenario_indices.extend(int(i) for i in scenario_indices or ())
+        return self.connection.send("reset", request)
+
+    def step_async(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> int:
+        """Sends a step with actions [B, A, action_dim]; returns the request id for ``wait``."""
+        request = pb.StepRequest(pool_id=self.pool_id)
+        if env_ids is not None:
+            request.env_ids.extend(int(i) for i in env_ids)
+        numpy_to_tensor(actions, request.actions)
+        return self.connection.send("step", request)
+
+    def wait(self, request_id: int) -> Batch:
+        """Waits for a reset or step sent with the *_async calls."""
+        return Batch.from_proto(self.connection.recv(request_id))
+
+    def reset(self, **kwargs) -> Batch:
+        """Resets envs and waits; see ``reset_async`` for the arguments."""
+        return self.wait(self.reset_async(**kwargs))
+
+    def step(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> Batch:
+        """Steps envs and waits."""
+        return self.wait(self.step_async(actions, env_ids))
+
+    def close(self) -> None:
+        """Frees the pool on the server (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            self.connection.call("close", pb.CloseRequest(pool_id=self.pool_id))
