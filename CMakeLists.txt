@@ -62,6 +62,8 @@ target_link_libraries(atcsim-echo PRIVATE cppzmq)
 # Command-line tools over the core and envs.
 add_executable(atcsim-baseline server/tools/atcsim_baseline.cc server/tools/flags.cc)
 target_link_libraries(atcsim-baseline PRIVATE atcsim_env)
+add_executable(atcsim-rollout server/tools/atcsim_rollout.cc server/tools/flags.cc)
+target_link_libraries(atcsim-rollout PRIVATE atcsim_env)
 add_executable(atcsim-digest server/tools/atcsim_digest.cc)
 target_link_libraries(atcsim-digest PRIVATE atcsim_env)
 

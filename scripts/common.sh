@@ -31,6 +31,22 @@ install_debian_packages() {
   fi
 }
 
+# The Python runtime that matches the generated code: protoc 3.X.Y pairs with protobuf 4.X.Y.
+protobuf_python_pin() {
+  local v
+  v="$(protoc --version | awk '{print $2}')"
+  echo "protobuf==4.${v#3.}"
+}
+
+setup_python() {
+  log "Python environment in $VENV"
+  if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV"
+  fi
+  "$VENV/bin/python" -m pip install -q --upgrade pip
+  "$VENV/bin/python" -m pip install -q -e "$ROOT/client_py[test]" "$(protobuf_python_pin)"
+}
+
 build_cpp() {
   local build_type="${1:-Release}" dir="${2:-$BUILD_DIR}"
   log "building C++ ($build_type) in $dir"

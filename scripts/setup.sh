@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Installs everything atcsim needs on a fresh Debian 12 machine and builds it.
+# Installs everything atcsim needs on a fresh Debian 12 machine, builds the C++ server and tools,
+# and installs the Python client into a project-local virtual environment (.venv).
 source "$(dirname "$0")/common.sh"
 install_debian_packages
 build_cpp Release
+setup_python

@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
-# Runs every test: installs what is missing, builds, runs the Catch2 suite, and checks that a
-# Debug and a Release build produce the same bits.
+# Runs every test: installs what is missing, builds, runs the Catch2 suite and the pytest suite
+# (real atcsim-server processes on loopback), and checks that a Debug and a Release build produce
+# the same bits.
 source "$(dirname "$0")/common.sh"
 "$ROOT/scripts/setup.sh"
 
 log "C++ tests (ctest)"
 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"
+
+log "Python client and integration tests (pytest, real server on loopback)"
+ATCSIM_BUILD_DIR="$BUILD_DIR" "$VENV/bin/python" -m pytest -q "$ROOT/tests/python"
 
 log "determinism across build types (Release vs Debug digests)"
 cmake -S "$ROOT" -B "$BUILD_DIR-debug" -G Ninja -DCMAKE_BUILD_TYPE=Debug >/dev/null

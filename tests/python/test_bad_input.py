@@ -1,0 +1,178 @@
+"""Every kind of bad input over the real socket: an error naming what was wrong, no state change,
+and a good request that still works afterwards."""
+
+import numpy as np
+import pytest
+import zmq
+
+import atcsim
+from atcsim._proto import pb
+from atcsim.connection import PROTOCOL_VERSION, Connection
+
+
+@pytest.fixture
+def small_server(server_factory):
+    return server_factory(extra_args=["--max-envs-per-pool", "8", "--max-aircraft", "50",
+                                      "--max-request-bytes", "65536"])
+
+
+@pytest.fixture
+def conn(small_server):
+    c = Connection(small_server.endpoint, timeout_s=10)
+    yield c
+    c.close()
+
+
+def make_pool(conn, env="SA", aircraft=5, envs=2):
+    made = conn.call("make", pb.MakeRequest(config=pb.EnvConfig(env=env, num_aircraft=aircraft),
+                                            num_envs=envs, base_seed=1))
+    conn.call("reset", pb.ResetRequest(pool_id=made.pool_id))
+    return made.pool_id
+
+
+def step_request(pool_id, actions, env_ids=()):
+    req = pb.StepRequest(pool_id=pool_id, env_ids=list(env_ids))
+    a = np.ascontiguousarray(actions, dtype="<f4")
+    req.actions.dtype = pb.FLOAT32
+    req.actions.shape[:] = a.shape
+    req.actions.data = a.tobytes()
+    return req
+
+
+def still_works(conn, pool_id, steps_before):
+    """A good step succeeds and the pool's env step count moved by exactly one."""
+    out = conn.call("step", step_request(pool_id, np.full((2, 5, 2), -1, np.float32)))
+    assert out.obs.shape[:] == [2, 5, 36]
+    stats = conn.call("stats", pb.StatsRequest())
+    assert stats.env_steps == steps_before + 2
+
+
+def raw_response(conn, payload):
+    conn.send_raw(payload)
+    return conn.recv_raw()
+
+
+def expect_error(fn, code, fragment):
+    with pytest.raises(atcsim.AtcsimError) as err:
+        fn()
+    assert err.value.code == code
+    assert fragment in err.value.message, err.value.message
+
+
+def test_garbage_bytes(conn):
+    pool = make_pool(conn)
+    resp = raw_response(conn, b"\xff\xfe garbage \x00\x01")
+    assert resp.status.code == pb.PROTOCOL
+    still_works(conn, pool, 0)
+
+
+def test_unknown_message_and_missing_body(conn):
+    pool = make_pool(conn)
+    # Field 99 is unknown to v1; the envelope then has no body.
+    resp = raw_response(conn, bytes([0x08, 0x01, 0x10, 0x05]) + b"\x9a\x06\x02hi")
+    assert resp.status.code == pb.PROTOCOL and "no body" in resp.status.message
+    assert resp.request_id == 5
+    still_works(conn, pool, 0)
+
+
+def test_wrong_protocol_version(conn):
+    pool = make_pool(conn)
+    req = pb.Request(protocol_version=PROTOCOL_VERSION + 1, request_id=3)
+    req.stats.SetInParent()
+    resp = raw_response(conn, req.SerializeToString())
+    assert resp.status.code == pb.PROTOCOL and "protocol_version=2" in resp.status.message
+    still_works(conn, pool, 0)
+
+
+def test_unknown_pool_and_env_ids(conn):
+    pool = make_pool(conn)
+    expect_error(lambda: conn.call("reset", pb.ResetRequest(pool_id=12345)), "NOT_FOUND",
+                 "pool_id=12345")
+    expect_error(lambda: conn.call("step", step_request(pool, np.zeros((1, 5, 2)), [7])),
+                 "NOT_FOUND", "env_ids[0]=7")
+    expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 2)), [1, 1])),
+                 "INVALID_ARGUMENT", "twice")
+    still_works(conn, pool, 0)
+
+
+def test_wrong_shape_and_dtype(conn):
+    pool = make_pool(conn)
+    expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 1)))),
+                 "INVALID_ARGUMENT", "actions.shape=[2,5,1]")
+    req = step_request(pool, np.zeros((2, 5, 2)))
+    req.actions.dtype = pb.FLOAT64
+    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.dtype=FLOAT64")
+    req = step_request(pool, np.zeros((2, 5, 2)))
+    req.actions.data = req.actions.data[:-4]
+    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.data.size")
+    still_works(conn, pool, 0)
+
+
+@pytest.mark.parametrize("value,fragment", [(np.nan, "nan"), (np.inf, "inf"), (1.5, "1.5"),
+                                            (-2.0, "-2")])
+def test_bad_action_values(conn, value, fragment):
+    pool = make_pool(conn)
+    a = np.full((2, 5, 2), -1, np.float32)
+    a[1, 3, 1] = value
+    expect_error(lambda: conn.call("step", step_request(pool, a)), "INVALID_ARGUMENT",
+                 "actions[3].turn=" + fragment)
+    still_works(conn, pool, 0)
+
+
+def test_request_over_the_size_limit(conn):
+    pool = make_pool(conn)
+    resp = raw_response(conn, b"\x00" * 70000)
+    assert resp.status.code == pb.RESOURCE_EXHAUSTED and "over the limit" in resp.status.message
+    still_works(conn, pool, 0)
+
+
+def test_over_the_caps(conn):
+    pool = make_pool(conn)
+    expect_error(lambda: conn.call("make", pb.MakeRequest(
+        config=pb.EnvConfig(env="SA", num_aircraft=5), num_envs=9)), "RESOURCE_EXHAUSTED",
+        "num_envs=9")
+    expect_error(lambda: conn.call("make", pb.MakeRequest(
+        config=pb.EnvConfig(env="SA", num_aircraft=60), num_envs=1)), "RESOURCE_EXHAUSTED",
+        "num_aircraft=60")
+    still_works(conn, pool, 0)
+
+
+def test_invalid_configs(conn):
+    pool = make_pool(conn)
+    cases = [(pb.EnvConfig(env="XX"), "NOT_FOUND", "XX"),
+             (pb.EnvConfig(env="SA", num_aircraft=1), "INVALID_ARGUMENT", "num_aircraft=1"),
+             (pb.EnvConfig(env="SA", num_neighbours=0), "INVALID_ARGUMENT", "num_neighbours=0"),
+             (pb.EnvConfig(env="SA", termination="maybe"), "INVALID_ARGUMENT", "maybe"),
+             (pb.EnvConfig(env="SA", params={"reward.drift": float("nan")}), "INVALID_ARGUMENT",
+              "reward.drift=nan"),
+             (pb.EnvConfig(env="SA", params={"warp_speed": 9}), "NOT_FOUND", "warp_speed"),
+             (pb.EnvConfig(env="SA", num_aircraft=20,
+                          params={"scenario.min_start_separation_nm": 30}),
+              "UNAVAILABLE", "could not place")]
+    for config, code, fragment in cases:
+        expect_error(lambda: conn.call("make", pb.MakeRequest(config=config, num_envs=1)), code,
+                     fragment)
+    stats = conn.call("stats", pb.StatsRequest())
+    assert stats.pools == 1
+    still_works(conn, pool, 0)
+
+
+def test_step_before_reset(conn):
+    made = conn.call("make", pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=5),
+                                            num_envs=2))
+    expect_error(lambda: conn.call("step", step_request(made.pool_id, np.zeros((2, 5, 2)))),
+                 "FAILED_PRECONDITION", "has not been reset")
+
+
+def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(small_server):
+    ctx = zmq.Context.instance()
+    rogue = ctx.socket(zmq.DEALER)
+    rogue.connect(small_server.endpoint)
+    rogue.send_multipart([b"one", b"two"])
+    assert rogue.poll(5000)
+    resp = pb.Response()
+    resp.ParseFromString(rogue.recv())
+    assert resp.status.code == pb.PROTOCOL
+    rogue.close(0)
+    with Connection(small_server.endpoint) as good:
+        assert good.call("hello", pb.HelloRequest()).protocol_version == 1

@@ -1,0 +1,89 @@
+"""PettingZoo's own API and seed checkers against the real server."""
+
+import os
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import atcsim
+from conftest import ENV_NAMES
+
+
+@pytest.mark.parametrize("name", ENV_NAMES)
+@pytest.mark.parametrize("termination", ["individual", "global"])
+def test_parallel_api(server, name, termination):
+    env = atcsim.parallel_env({"env": name, "num_aircraft": 6, "num_neighbours": 2,
+                               "termination": termination}, endpoint=server.endpoint)
+    parallel_api_test(env, num_cycles=400)
+    env.close()
+
+
+@pytest.mark.parametrize("name", ["SA", "PL20"])
+def test_parallel_seed(server, name):
+    config = {"env": name, "num_aircraft": 8}
+    parallel_seed_test(lambda: atcsim.parallel_env(config, endpoint=server.endpoint))
+
+
+def test_spaces_come_from_the_spec(server):
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 5, "num_neighbours": 4},
+                              endpoint=server.endpoint)
+    assert env.possible_agents == [f"aircraft_{i}" for i in range(5)]
+    obs_space = env.observation_space("aircraft_0")
+    assert obs_space.shape == (36,)
+    assert obs_space.low[4] == 0 and obs_space.high[4] == 1  # neighbour0.present is a flag
+    assert np.isinf(obs_space.high[5])
+    assert env.action_space("aircraft_3").shape == (2,)
+    assert env.spec.action_names == ["priority", "turn"]
+    obs, infos = env.reset(seed=1)
+    assert set(obs) == set(env.possible_agents)
+    assert obs["aircraft_0"].dtype == np.float32
+    env.close()
+
+
+def test_episode_metrics_arrive_in_the_last_step(server):
+    env = atcsim.parallel_env({"env": "PA", "num_aircraft": 5}, endpoint=server.endpoint)
+    env.reset(seed=4)
+    infos = {}
+    while env.agents:
+        _, _, _, _, infos = env.step({a: np.zeros(1, np.float32) for a in env.agents})
+    episode = next(iter(infos.values()))["episode"]
+    assert episode["terminated"] and episode["aircraft_exited"] == 5
+    assert episode["actions"] == 0 and episode["seed"] == 4
+    env.close()
+
+
+def test_global_mode_exits_are_not_terminal_for_learning(server):
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 6, "termination": "global"},
+                              endpoint=server.endpoint)
+    env.reset(seed=2)
+    none = {a: np.array([-1, 0], np.float32) for a in env.possible_agents}
+    saw_exit = False
+    while env.agents:
+        live = list(env.agents)
+        _, _, terms, _, infos = env.step({a: none[a] for a in live})
+        for a in live:
+            if terms[a] and env.agents:  # gone before the episode's end
+                saw_exit = True
+                assert infos[a]["terminal"] is False
+    assert saw_exit
+    env.close()
+
+
+def test_embedded_default_starts_and_stops_a_private_server():
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 5})
+    process = env._server.process
+    assert env._server.endpoint.startswith("ipc://")
+    env.reset(seed=0)
+    env.step({a: env.action_space(a).sample() for a in env.agents})
+    env.close()
+    assert process.poll() == 0  # SIGTERM: clean shutdown
+
+
+def test_reset_to_a_test_scenario_is_reproducible(server):
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 10}, endpoint=server.endpoint)
+    a, _ = env.reset(options={"scenario_set": "test", "scenario_index": 3})
+    env.reset(seed=99)
+    b, _ = env.reset(options={"scenario_set": "test", "scenario_index": 3})
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    env.close()

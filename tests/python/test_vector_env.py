@@ -1,0 +1,92 @@
+"""The batched path: shapes, the active mask, autoreset, pipelining and partial batches."""
+
+import numpy as np
+import pytest
+
+import atcsim
+
+
+@pytest.fixture
+def venv(server):
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 8}, 6, endpoint=server.endpoint,
+                            seed=11)
+    yield env
+    env.close()
+
+
+def test_shapes_and_dtypes(venv):
+    obs, info = venv.reset(seed=100)
+    assert obs.shape == (6, 8, 36) and obs.dtype == np.float32
+    assert info["active"].shape == (6, 8) and info["active"].all()
+    o, r, term, trunc, info = venv.step(venv.no_action())
+    assert r.shape == (6, 8) and r.dtype == np.float32
+    assert term.dtype == bool and trunc.dtype == bool
+    assert info["autoreset"].shape == (6,)
+    assert venv.single_action_space.shape == (2,)
+    assert venv.action_space.shape == (6, 8, 2)
+
+
+def test_active_mask_and_autoreset(venv):
+    venv.reset(seed=5)
+    seen_inactive = False
+    finished = {}
+    for _ in range(400):
+        obs, r, term, trunc, info = venv.step(venv.no_action())
+        inactive = ~info["active"]
+        if inactive.any():
+            seen_inactive = True
+            assert (obs[inactive] == 0).all() and (r[inactive] == 0).all()
+            assert not term[inactive].any()
+        for e in info["episodes"]:
+            if not e["closed_by_autoreset"]:
+                finished[e["env_id"]] = e
+            else:
+                assert info["autoreset"][list(info["env_ids"]).index(e["env_id"])]
+        auto = info["autoreset"]
+        if auto.any():
+            assert info["active"][auto].all()  # a fresh episode: every slot active
+            assert (r[auto] == 0).all()
+    assert seen_inactive
+    assert len(finished) == 6
+    assert all(e["terminated"] and e["actions"] == 0 for e in finished.values())
+
+
+def test_partial_batches_and_pipelining(venv):
+    venv.reset(seed=1)
+    half = venv.no_action(3)
+    h1 = venv.step_async(half, env_ids=[0, 1, 2])
+    h2 = venv.step_async(half, env_ids=[3, 4, 5])
+    obs_b, *_ , info_b = venv.step_wait(h2)
+    obs_a, *_ , info_a = venv.step_wait(h1)
+    assert list(info_a["env_ids"]) == [0, 1, 2] and list(info_b["env_ids"]) == [3, 4, 5]
+    assert obs_a.shape == (3, 8, 36)
+
+
+def test_test_set_reset(venv):
+    obs1, _ = venv.reset(options={"scenario_set": "test", "scenario_indices": list(range(6))})
+    obs2, _ = venv.reset(options={"scenario_set": "test", "scenario_indices": list(range(6))})
+    assert np.array_equal(obs1, obs2)
+    obs3, _ = venv.reset(options={"scenario_set": "validation",
+                                  "scenario_indices": list(range(6))})
+    assert not np.array_equal(obs1, obs3)
+
+
+def test_errors_raise_one_exception_type(venv):
+    venv.reset(seed=0)
+    bad = venv.no_action()
+    bad[0, 0, 1] = np.nan
+    with pytest.raises(atcsim.AtcsimError) as err:
+        venv.step(bad)
+    assert err.value.code == "INVALID_ARGUMENT" and "nan" in err.value.message
+    venv.step(venv.no_action())  # still serving, nothing changed
+
+
+def test_with_state_returns_positions(server):
+    env = atcsim.vector_env({"env": "PA", "num_aircraft": 4}, 2, endpoint=server.endpoint,
+                            with_state=True)
+    _, info = env.reset(seed=3)
+    state = info["state"]
+    assert state.shape == (2, 4, 4)
+    assert ((state[..., 0] >= 20) & (state[..., 0] <= 100)).all()
+    assert (state[..., 3] == 1).all()
+    env.close()
