@@ -2,6 +2,7 @@
 // and reward work, for M in {10, 15, 20, 100, 1000} and N in {2, 4, 8, 12}; beside it, in the same
 // run, a naive all-pairs kinematics loop (move + count pairs) as the floor to compare against.
 // Usage: atcsim-bench-core [--seconds 0.3] [--envs SA,PA,...] [--aircraft 10,15,20,100,1000]
+//                          [--neighbours 2,4,8,12]
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -111,12 +112,16 @@ int Main(int argc, char** argv) {
   double budget = 0.3;
   std::vector<std::string> envs = EnvNames();
   std::vector<int> counts = {10, 15, 20, 100, 1000};
-  const std::vector<int> neighbours = {2, 4, 8, 12};
+  std::vector<int> neighbours = {2, 4, 8, 12};
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seconds")) {
       budget = std::atof(argv[i + 1]);
     } else if (!std::strcmp(argv[i], "--envs")) {
       envs = SplitList(argv[i + 1]);
+    } else if (!std::strcmp(argv[i], "--neighbours")) {
+      neighbours.clear();
+      for (const std::string& v : SplitList(argv[i + 1]))
+        neighbours.push_back(std::atoi(v.c_str()));
     } else if (!std::strcmp(argv[i], "--aircraft")) {
       counts.clear();
       for (const std::string& v : SplitList(argv[i + 1])) counts.push_back(std::atoi(v.c_str()));

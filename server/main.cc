@@ -1,4 +1,6 @@
 // atcsim-server: serves atcsim environments over ZeroMQ + Protobuf (proto/atcsim/v1).
+#include <malloc.h>
+
 #include <csignal>
 #include <cstdio>
 #include <iostream>
@@ -65,6 +67,10 @@ int main(int argc, char** argv) {
   options.max_request_bytes = static_cast<uint64_t>(max_bytes);
   options.idle_timeout_s = idle;
 
+  // Responses of a few hundred KB are built every step: keep such blocks in the heap rather than
+  // mmap'ing (and page-faulting) fresh ones per request.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   atcsim::Server server(options);
   std::string bound;
   Status s = server.Bind(flags.Get("bind"), &bound);

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import time
 from typing import Dict
 
 import zmq
@@ -18,13 +19,19 @@ class Connection:
     """One socket to one server. Several requests may be in flight: ``send`` returns a request
     id and ``recv`` waits for that id's response, keeping others that arrive first."""
 
-    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None):
+    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None,
+                 spin_us: float = 0.0):
+        """``spin_us``: busy-poll this long for a reply before sleeping in the kernel. A woken
+        process pays a scheduler hop and cold caches (about 60 us per round trip on a 2-core VM,
+        bench/client_bench.py); spinning trades a core's time for that latency."""
         self.endpoint = endpoint
         self.timeout_s = timeout_s
+        self.spin_ns = int(spin_us * 1000)
         self._context = context or zmq.Context.instance()
         self._socket = self._context.socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.connect(endpoint)
+        self._rcvtimeo = -1
         self._ids = itertools.count(1)
         self._pending: Dict[int, pb.Response] = {}
         self._outstanding: set[int] = set()
@@ -46,10 +53,26 @@ class Connection:
     def recv_raw(self, timeout_s: float | None = None) -> pb.Response:
         """Receives the next response, whatever its id."""
         timeout = self.timeout_s if timeout_s is None else timeout_s
-        if not self._socket.poll(int(timeout * 1000)):
-            raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s")
+        # A receive timeout on the socket rather than zmq_poll: one wake-up less per round trip.
+        timeout_ms = max(1, int(timeout * 1000))
+        if timeout_ms != self._rcvtimeo:
+            self._socket.setsockopt(zmq.RCVTIMEO, timeout_ms)
+            self._rcvtimeo = timeout_ms
+        frame = None
+        if self.spin_ns:
+            deadline = time.perf_counter_ns() + self.spin_ns
+            while frame is None and time.perf_counter_ns() < deadline:
+                try:
+                    frame = self._socket.recv(zmq.NOBLOCK, copy=False)
+                except zmq.Again:
+                    pass
+        try:
+            if frame is None:
+                frame = self._socket.recv(copy=False)
+        except zmq.Again:
+            raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
         response = pb.Response()
-        response.ParseFromString(self._socket.recv(copy=False).buffer)
+        response.ParseFromString(frame.buffer)
         return response
 
     def recv(self, request_id: int, timeout_s: float | None = None):

@@ -60,61 +60,57 @@ Status Server::Bind(const std::string& endpoint, std::string* bound) {
 
 void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
   zmq::socket_t& router = sockets_->router;
+  // A blocking receive with a timeout instead of zmq_poll: one wake-up less per request, which
+  // is a measurable share of a loopback round trip (bench/client_bench.py).
+  router.set(zmq::sockopt::rcvtimeo, poll_ms);
   double last_reclaim = NowSeconds();
   std::vector<zmq::message_t> frames;
   while (!stop.load()) {
-    zmq::pollitem_t item{router.handle(), 0, ZMQ_POLLIN, 0};
+    frames.clear();
     try {
-      zmq::poll(&item, 1, std::chrono::milliseconds(poll_ms));
-    } catch (const zmq::error_t& e) {
-      if (e.num() == EINTR) continue;  // a signal: the loop condition decides
-      std::fprintf(stderr, "atcsim-server: poll failed: %s\n", e.what());
-      break;
-    }
-    const double now = NowSeconds();
-    if (now - last_reclaim >= 1.0) {
-      const int reclaimed = service_.ReclaimIdle(now);
-      if (reclaimed > 0)
-        std::fprintf(stderr, "atcsim-server: reclaimed %d idle pool(s)\n", reclaimed);
-      last_reclaim = now;
-    }
-    if (!(item.revents & ZMQ_POLLIN)) continue;
-    // Drain what is queued, then poll again.
-    for (;;) {
-      frames.clear();
-      try {
-        zmq::message_t frame;
-        if (!router.recv(frame, zmq::recv_flags::dontwait)) break;
+      zmq::message_t frame;
+      if (router.recv(frame, zmq::recv_flags::none)) {
         frames.push_back(std::move(frame));
         while (frames.back().more()) {
           zmq::message_t more;
           (void)router.recv(more, zmq::recv_flags::none);
           frames.push_back(std::move(more));
         }
-      } catch (const zmq::error_t& e) {
-        if (e.num() == EINTR) break;
+      }
+    } catch (const zmq::error_t& e) {
+      if (e.num() != EINTR) {  // a signal: the loop condition decides
         std::fprintf(stderr, "atcsim-server: receive failed: %s\n", e.what());
         break;
       }
-      const std::string identity = frames[0].to_string();
-      std::string reply;
-      if (frames.size() != 2) {
-        // A DEALER sends exactly one payload frame; anything else is not our protocol.
-        std::fprintf(stderr, "atcsim-server: client %s sent %zu frames, expected 1; refused\n",
-                     Hex(identity).c_str(), frames.size() - 1);
-        reply = service_.ErrorResponse(
-            0, Status(StatusCode::kProtocol,
-                      "expected one frame per request, got " + std::to_string(frames.size() - 1)));
-      } else {
-        reply = service_.Handle(identity, frames[1].data(), frames[1].size(), NowSeconds());
+      frames.clear();
+    }
+    const double now = NowSeconds();
+    if (now - last_reclaim >= 1.0) {
+      const int reclaimed = service_.ReclaimIdle(now);
+      if (reclaimed > 0) {
+        std::fprintf(stderr, "atcsim-server: reclaimed %d idle pool(s)\n", reclaimed);
       }
-      try {
-        router.send(zmq::buffer(identity), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-        router.send(zmq::buffer(reply), zmq::send_flags::dontwait);
-      } catch (const zmq::error_t& e) {
-        std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),
-                     e.what());
-      }
+      last_reclaim = now;
+    }
+    if (frames.empty()) continue;
+    const std::string identity = frames[0].to_string();
+    const std::string* reply;
+    if (frames.size() != 2) {
+      // A DEALER sends exactly one payload frame; anything else is not our protocol.
+      std::fprintf(stderr, "atcsim-server: client %s sent %zu frames, expected 1; refused\n",
+                   Hex(identity).c_str(), frames.size() - 1);
+      reply = &service_.ErrorResponse(
+          0, Status(StatusCode::kProtocol,
+                    "expected one frame per request, got " + std::to_string(frames.size() - 1)));
+    } else {
+      reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now);
+    }
+    try {
+      router.send(zmq::buffer(identity), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+      router.send(zmq::buffer(*reply), zmq::send_flags::dontwait);
+    } catch (const zmq::error_t& e) {
+      std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),
+                   e.what());
     }
   }
 }

@@ -9,16 +9,17 @@ namespace atcsim {
 Service::Service(const ServiceOptions& options)
     : options_(options), threads_(std::max(1, options.threads)) {}
 
-std::string Service::ErrorResponse(uint64_t request_id, const Status& status) {
+const std::string& Service::ErrorResponse(uint64_t request_id, const Status& status) {
   ++errors_;
-  v1::Response response;
-  response.set_request_id(request_id);
-  StatusToProto(status, response.mutable_status());
-  return response.SerializeAsString();
+  response_.Clear();
+  response_.set_request_id(request_id);
+  StatusToProto(status, response_.mutable_status());
+  response_.SerializeToString(&serialized_);
+  return serialized_;
 }
 
-std::string Service::Handle(const std::string& client, const void* data, size_t size,
-                            double now_s) {
+const std::string& Service::Handle(const std::string& client, const void* data, size_t size,
+                                   double now_s) {
   if (start_s_ < 0) start_s_ = now_s;
   ++requests_;
   if (size > options_.max_request_bytes) {
@@ -27,7 +28,7 @@ std::string Service::Handle(const std::string& client, const void* data, size_t 
                                                       " bytes is over the limit of " +
                                                       std::to_string(options_.max_request_bytes)));
   }
-  v1::Request request;
+  v1::Request& request = request_;
   if (size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
       !request.ParseFromArray(data, static_cast<int>(size))) {
     return ErrorResponse(
@@ -40,12 +41,13 @@ std::string Service::Handle(const std::string& client, const void* data, size_t 
                "protocol_version=" + std::to_string(request.protocol_version()) +
                    ": this server speaks version " + std::to_string(kProtocolVersion)));
   }
-  v1::Response response;
-  response.set_request_id(request.request_id());
-  Status status = Dispatch(client, request, now_s, &response);
+  response_.Clear();
+  response_.set_request_id(request.request_id());
+  Status status = Dispatch(client, request, now_s, &response_);
   if (!status.ok()) return ErrorResponse(request.request_id(), status);
-  StatusToProto(status, response.mutable_status());
-  return response.SerializeAsString();
+  StatusToProto(status, response_.mutable_status());
+  response_.SerializeToString(&serialized_);
+  return serialized_;
 }
 
 Status Service::FindPool(const std::string& client, uint64_t pool_id, PoolEntry** entry) {

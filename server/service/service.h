@@ -38,12 +38,13 @@ class Service {
   explicit Service(const ServiceOptions& options);
 
   // Handles one request payload from `client` at time `now_s` (seconds, any monotonic origin)
-  // and returns the serialised Response. Never throws; bad input yields an error status and
-  // leaves every pool as it was.
-  std::string Handle(const std::string& client, const void* data, size_t size, double now_s);
+  // and returns the serialised Response, valid until the next call. Never throws; bad input
+  // yields an error status and leaves every pool as it was.
+  const std::string& Handle(const std::string& client, const void* data, size_t size, double now_s);
 
-  // Builds the serialised error response for a payload that could not be read at all.
-  std::string ErrorResponse(uint64_t request_id, const Status& status);
+  // Builds the serialised error response for a payload that could not be read at all; valid
+  // until the next call.
+  const std::string& ErrorResponse(uint64_t request_id, const Status& status);
 
   // Closes pools not used for longer than the idle timeout; returns how many.
   int ReclaimIdle(double now_s);
@@ -75,6 +76,11 @@ class Service {
   uint64_t total_envs_ = 0, total_aircraft_ = 0;
   uint64_t requests_ = 0, errors_ = 0, env_steps_ = 0, agent_steps_ = 0, reclaimed_ = 0;
   double start_s_ = -1;
+  // Reused across requests: cleared protobuf messages keep their buffers, so steady-state
+  // stepping does not allocate (and page-fault) a fresh multi-100 KB response each time.
+  v1::Request request_;
+  v1::Response response_;
+  std::string serialized_;
 };
 
 }  // namespace atcsim

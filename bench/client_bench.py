@@ -1,0 +1,158 @@
+"""Client-side benchmark over loopback, in one run:
+
+1. round trip of a single-env SA step (M = 20, N = 4) from Python: median and p99, against a raw
+   ZeroMQ echo of a payload of the same size as the step response between the same pyzmq client
+   and a trivial C++ echo server (atcsim-echo);
+2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
+   256 envs per request (synchronous, and with two half-batches in flight);
+3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run).
+
+Usage: .venv/bin/python bench/client_bench.py [--threads 2] [--seconds 2]
+"""
+
+import argparse
+import pathlib
+import re
+import subprocess
+import time
+
+import numpy as np
+import zmq
+
+import atcsim
+from atcsim import LocalServer
+
+BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
+
+
+def percentiles(samples_ns):
+    a = np.array(samples_ns) / 1000.0
+    return float(np.median(a)), float(np.percentile(a, 99))
+
+
+def round_trip_step(endpoint, iterations, spin_us=0.0):
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
+                            endpoint=endpoint, seed=1, spin_us=spin_us)
+    env.reset()
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (64,) + env.action_space.shape).astype(np.float32)
+    samples = []
+    for k in range(iterations):
+        t0 = time.perf_counter_ns()
+        env.step(actions[k % 64])
+        samples.append(time.perf_counter_ns() - t0)
+    # The size of one step response, for the echo baseline.
+    request = env._pool.step_async(actions[0])
+    response = env._connection.recv_raw()
+    env._connection._outstanding.discard(request)
+    size = response.ByteSize()
+    env.close()
+    return samples[iterations // 10:], size
+
+
+def round_trip_echo(echo_endpoint, size, iterations, spin_us=0.0):
+    sock = zmq.Context.instance().socket(zmq.DEALER)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(echo_endpoint)
+    payload = b"x" * size
+    samples = []
+    spin_ns = int(spin_us * 1000)
+    for _ in range(iterations):
+        t0 = time.perf_counter_ns()
+        sock.send(payload, copy=False)
+        reply = None
+        deadline = time.perf_counter_ns() + spin_ns
+        while spin_ns and reply is None and time.perf_counter_ns() < deadline:
+            try:
+                reply = sock.recv(zmq.NOBLOCK, copy=False)
+            except zmq.Again:
+                pass
+        if reply is None:
+            sock.recv(copy=False)
+        samples.append(time.perf_counter_ns() - t0)
+    sock.close()
+    return samples[iterations // 10:]
+
+
+def throughput(endpoint, num_envs, seconds, pipelined):
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, num_envs,
+                            endpoint=endpoint, seed=2)
+    env.reset()
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (8,) + env.action_space.shape).astype(np.float32)
+    half = num_envs // 2
+    first, second = list(range(half)), list(range(half, num_envs))
+    agent_steps, k = 0, 0
+    t0 = time.perf_counter()
+    if pipelined and half > 0:
+        pending = env.step_async(actions[0][:half], first)
+        while time.perf_counter() - t0 < seconds:
+            other = env.step_async(actions[k % 8][half:], second)
+            _, _, _, _, info = env.step_wait(pending)
+            agent_steps += int(info["active"].sum())
+            pending = env.step_async(actions[k % 8][:half], first)
+            _, _, _, _, info = env.step_wait(other)
+            agent_steps += int(info["active"].sum())
+            k += 1
+        env.step_wait(pending)
+    else:
+        while time.perf_counter() - t0 < seconds:
+            _, _, _, _, info = env.step(actions[k % 8])
+            agent_steps += int(info["active"].sum())
+            k += 1
+    elapsed = time.perf_counter() - t0
+    env.close()
+    return agent_steps / elapsed
+
+
+def core_speed(seconds):
+    out = subprocess.run([str(BUILD / "atcsim-bench-core"), "--envs", "SA", "--aircraft", "20",
+                          "--neighbours", "4", "--seconds", str(seconds)],
+                         capture_output=True, text=True, check=True).stdout
+    line = [l for l in out.splitlines() if l.startswith("SA ")][0]
+    return float(re.split(r"\s+", line.strip())[2]) * 1e6
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=2, help="server worker threads")
+    parser.add_argument("--seconds", type=float, default=2.0, help="per throughput cell")
+    parser.add_argument("--iterations", type=int, default=5000, help="round trips per figure")
+    args = parser.parse_args()
+
+    echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*"],
+                            stdout=subprocess.PIPE, text=True)
+    echo_endpoint = echo.stdout.readline().split("endpoint=")[1].strip()
+    server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads,
+                         binary=str(BUILD / "atcsim-server"))
+    try:
+        print(f"round trip, one SA env (M=20, N=4), {args.iterations} steps, tcp loopback:")
+        for spin in (0.0, 1000.0):
+            step, size = round_trip_step(server.endpoint, args.iterations, spin)
+            raw = round_trip_echo(echo_endpoint, size, args.iterations, spin)
+            step_med, step_p99 = percentiles(step)
+            raw_med, raw_p99 = percentiles(raw)
+            print(f" client {'sleeps in recv' if not spin else 'spins up to 1 ms'}:")
+            print(f"  atcsim step   median {step_med:7.1f} us   p99 {step_p99:7.1f} us")
+            print(f"  raw zmq echo  median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
+                  f"({size} B payload each way)")
+            print(f"  ratio         median {step_med / raw_med:5.2f}x      p99 "
+                  f"{step_p99 / raw_p99:5.2f}x   (target <= 1.3x)")
+        core = core_speed(1.0)
+        print(f"\nbatched throughput to Python, SA M=20 N=4, server --threads {args.threads} "
+              "(agent-steps/s):")
+        print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
+        print(f"  {'envs':>5} {'sync':>10} {'pipelined':>10} {'best/core':>10}")
+        for n in (1, 16, 64, 256):
+            sync = throughput(server.endpoint, n, args.seconds, pipelined=False)
+            piped = throughput(server.endpoint, n, args.seconds, pipelined=True) if n > 1 else sync
+            best = max(sync, piped)
+            print(f"  {n:>5} {sync / 1e6:9.2f}M {piped / 1e6:9.2f}M {best / core:9.2f}x")
+    finally:
+        server.stop()
+        echo.terminate()
+
+
+if __name__ == "__main__":
+    main()
