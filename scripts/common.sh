@@ -11,6 +11,11 @@ DEB_PACKAGES=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-de
   protobuf-compiler libeigen3-dev catch2 nlohmann-json3-dev libbenchmark-dev python3 python3-venv
   python3-pip clang-format)
 
+# Training settings for a budget of minutes instead of the paper's 30,000 episodes, chosen by
+# measurement (docs/results.md): 8 envs per step with one update per 8 env steps, a lower initial
+# temperature and a stronger priority penalty.
+SHORT_BUDGET_TRAIN_ARGS="--num-envs 8 --update-every 8 --init-alpha 0.1 --torch-threads 2 --param reward.priority=-0.05"
+
 log() { printf '\n==> %s\n' "$*"; }
 
 as_root() {
@@ -44,7 +49,7 @@ setup_python() {
     python3 -m venv "$VENV"
   fi
   "$VENV/bin/python" -m pip install -q --upgrade pip
-  "$VENV/bin/python" -m pip install -q -e "$ROOT/client_py[test]" "$(protobuf_python_pin)"
+  "$VENV/bin/python" -m pip install -q -e "$ROOT/client_py[test,learn]" "$(protobuf_python_pin)"
 }
 
 build_cpp() {

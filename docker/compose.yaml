@@ -1,0 +1,15 @@
+# One server and one learner that talks to it over the compose network:
+#   docker compose -f docker/compose.yaml up --build
+services:
+  server:
+    build:
+      context: ..
+      dockerfile: docker/server.Dockerfile
+    command: ["--bind", "tcp://0.0.0.0:5555", "--threads", "2"]
+  learner:
+    build:
+      context: ..
+      dockerfile: docker/learner.Dockerfile
+    depends_on: [server]
+    command: ["atcsim.evaluate", "--policy", "none", "--endpoint", "tcp://server:5555",
+              "--scenarios", "100"]

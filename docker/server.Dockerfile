@@ -1,0 +1,20 @@
+# atcsim-server image. Built from the repository root:
+#   docker build -f docker/server.Dockerfile -t atcsim-server .
+# The build stage runs the project's own tested setup script; the runtime stage keeps only the
+# binary and the shared libraries it links.
+FROM debian:12 AS build
+WORKDIR /src
+COPY . .
+RUN bash scripts/setup.sh --no-python \
+ && ctest --test-dir build --output-on-failure -j "$(nproc)"
+
+FROM debian:12-slim
+RUN apt-get update \
+ && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
+      libzmq5 libprotobuf32 \
+ && rm -rf /var/lib/apt/lists/*
+COPY --from=build /src/build/atcsim-server /usr/local/bin/atcsim-server
+EXPOSE 5555
+# Inside a container the server must listen beyond loopback to be reachable from other services.
+ENTRYPOINT ["atcsim-server"]
+CMD ["--bind", "tcp://0.0.0.0:5555", "--threads", "2"]

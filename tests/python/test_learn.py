@@ -1,0 +1,165 @@
+"""The learner: replay buffer, normaliser, SAC, trainer (tiny runs), evaluation, experiments."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import atcsim  # noqa: E402
+from atcsim.learn.normalizer import ObsNormalizer  # noqa: E402
+from atcsim.learn.policy import Policy  # noqa: E402
+from atcsim.learn.replay import ReplayBuffer  # noqa: E402
+from atcsim.learn.rollout import run_scenarios, summarize  # noqa: E402
+from atcsim.learn.sac import SAC, SACConfig  # noqa: E402
+from atcsim.learn.trainer import TrainConfig, Trainer  # noqa: E402
+from conftest import BUILD  # noqa: E402
+
+
+def test_replay_buffer_wraps_around():
+    b = ReplayBuffer(5, 2, 1)
+    for k in range(3):
+        n = 2
+        b.add(np.full((n, 2), k, np.float32), np.zeros((n, 1)), np.full(n, k), np.zeros((n, 2)),
+              np.zeros(n))
+    assert len(b) == 5
+    assert sorted(b.rew.tolist()) == [0, 1, 1, 2, 2]  # the oldest entry was overwritten
+    obs, act, rew, nxt, done = b.sample(64, np.random.default_rng(0))
+    assert obs.shape == (64, 2) and set(rew.tolist()) <= {0.0, 1.0, 2.0}
+    c = ReplayBuffer(5, 2, 1)
+    c.load_state_dict(b.state_dict())
+    assert np.array_equal(c.obs, b.obs) and c.pos == b.pos
+
+
+def test_normalizer_keeps_flags_and_ignores_missing_neighbours():
+    flags = np.array([False, True, False])
+    samples = np.array([[1.0, 1.0, 10.0], [3.0, 1.0, 20.0], [5.0, 0.0, 0.0]], np.float32)
+    n = ObsNormalizer.fit(samples, flags)
+    assert n.mean[0] == pytest.approx(3.0)
+    assert n.mean[1] == 0 and n.std[1] == 1  # the flag is untouched
+    assert n.mean[2] == pytest.approx(15.0)  # the zero of the absent neighbour is not data
+    out = n(samples)
+    assert np.array_equal(out[:, 1], samples[:, 1])
+    back = ObsNormalizer.from_state_dict(json.loads(json.dumps(n.state_dict())))
+    assert np.allclose(back(samples), out)
+
+
+def test_sac_acts_in_bounds_and_fits_a_fixed_target():
+    sac = SAC(6, 2, SACConfig(hidden=64, layers=2), seed=1)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(256, 6)).astype(np.float32)
+    a = sac.act(obs)
+    assert a.shape == (256, 2) and (np.abs(a) <= 1).all()
+    assert np.array_equal(sac.act(obs[:4], deterministic=True),
+                          sac.act(obs[:4], deterministic=True))
+    batch = (obs, rng.uniform(-1, 1, (256, 2)).astype(np.float32),
+             np.ones(256, np.float32), obs, np.ones(256, np.float32))  # terminal: target = r
+    first = sac.update(*batch)["critic_loss"]
+    for _ in range(150):
+        last = sac.update(*batch)["critic_loss"]
+    assert last < 0.2 * first
+
+
+def test_trainer_tiny_run_logs_validates_keeps_best_and_resumes(server, tmp_path):
+    config = TrainConfig(env="SA", num_aircraft=5, num_neighbours=2, episodes=3,
+                         validate_every=2, validation_scenarios=2, keep_best=1,
+                         normalizer_episodes=1, checkpoint_every=1,
+                         params={"max_time_s": 100},  # 20-step episodes
+                         sac=SACConfig(hidden=32, layers=2, batch_size=32, random_steps=10))
+    out = str(tmp_path / "run")
+    t = Trainer(config, out, endpoint=server.endpoint, progress=False)
+    summary = t.run()
+    assert summary["episodes"] == 3 and summary["updates"] > 0
+    assert 0 < summary["share_stepping_envs"] < 1 and summary["ms_per_update"] > 0
+    rows = list(csv.DictReader(open(os.path.join(out, "train.csv"))))
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3]
+    assert all(int(r["steps"]) <= 20 for r in rows)
+    val = list(csv.DictReader(open(os.path.join(out, "validation.csv"))))
+    assert [int(r["episode"]) for r in val] == [2]
+    best = json.load(open(os.path.join(out, "best", "index.json")))
+    assert len(best) == 1 and os.path.exists(best[0]["path"])
+    policy = Policy.load(best[0]["path"])
+    assert policy.env_config["num_neighbours"] == 2
+    # Resume: the counters continue from the checkpoint.
+    config.episodes = 5
+    t2 = Trainer(config, out, endpoint=server.endpoint, resume=True, progress=False)
+    assert t2.run()["episodes"] == 5
+    rows = list(csv.DictReader(open(os.path.join(out, "train.csv"))))
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3, 4, 5]
+
+
+def test_global_termination_never_stores_a_terminal_when_every_episode_truncates(server,
+                                                                                   tmp_path):
+    config = TrainConfig(env="PA", num_aircraft=4, num_neighbours=2, episodes=2,
+                         termination="global", validate_every=100, normalizer_episodes=1,
+                         params={"max_time_s": 50},
+                         sac=SACConfig(hidden=16, layers=1, batch_size=8, random_steps=5))
+    t = Trainer(config, str(tmp_path / "g"), endpoint=server.endpoint, progress=False)
+    t.run()
+    ck = torch.load(str(tmp_path / "g" / "checkpoint.pt"), weights_only=False)
+    done = ck["replay"]["done"]
+    assert len(done) == 2 * 10 * 4  # 2 episodes x 10 steps x 4 agents, nobody exits in 50 s
+    assert done.sum() == 0  # truncation is not terminal
+
+
+def test_evaluation_matches_the_cpp_baseline(server):
+    from atcsim.evaluate import evaluate
+    result = evaluate({"env": "SA"}, None, [10], 5, server.endpoint, batch=3)
+    ours = result["table"][0]["none"]
+    out = subprocess.run([str(BUILD / "atcsim-baseline"), "--aircraft", "10", "--scenarios", "5",
+                          "--csv", "/dev/stdout"], capture_output=True, text=True,
+                         check=True).stdout
+    rows = [r for r in csv.DictReader(line for line in out.splitlines() if "," in line)]
+    assert ours["intrusions"] == pytest.approx(np.mean([int(r["intrusions"]) for r in rows]))
+    assert ours["distance_overhead"] == pytest.approx(
+        np.mean([float(r["distance_overhead"]) for r in rows]))
+
+
+def test_run_scenarios_and_summarize(server):
+    venv = atcsim.vector_env({"env": "PL5", "num_aircraft": 6}, 4, endpoint=server.endpoint)
+    eps = run_scenarios(venv, None, "validation", range(6))
+    assert [e["scenario_index"] for e in eps] == list(range(6))
+    s = summarize(eps)
+    assert s["episodes"] == 6 and s["actions_per_aircraft"] == 0 and s["exited"] == 1.0
+    venv.close()
+
+
+def test_cli_evaluate_and_experiments_tiny(server, tmp_path):
+    env = dict(os.environ)
+    out = subprocess.run([sys.executable, "-m", "atcsim.evaluate", "--policy", "none",
+                          "--aircraft", "10", "--scenarios", "3", "--endpoint", server.endpoint,
+                          "--csv", str(tmp_path / "e.csv")], capture_output=True, text=True,
+                         check=True, env=env).stdout
+    assert "| 10 | no action |" in out
+    out = subprocess.run([sys.executable, "-m", "atcsim.experiments", "--profile", "tiny",
+                          "--only", "RE_", "--out", str(tmp_path / "grid"), "--parallel", "1",
+                          "--endpoints", server.endpoint, "--train-arg",
+                          "--hidden 16 --layers 1 --batch-size 16 --param max_time_s=100"],
+                         capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "| RE_individual_N4_M15 | 10 |" in out.stdout
+    assert os.path.exists(tmp_path / "grid" / "results.md")
+
+
+def test_pictures(server, tmp_path):
+    from atcsim.learn.plots import record_scenario, scenario_picture, training_curves
+    venv = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 1, endpoint=server.endpoint,
+                             with_state=True)
+    rec = record_scenario(venv, None, "test", 1)
+    venv.close()
+    assert rec["tracks"].shape[1:] == (6, 4) and rec["episode"]["actions"] == 0
+    assert len(rec["intrusions"]) == rec["episode"]["intrusions"]
+    scenario_picture({"no action": rec}, str(tmp_path / "s.png"))
+    run = tmp_path / "r"
+    run.mkdir()
+    (run / "train.csv").write_text("episode,reward,intrusions,actions_per_aircraft\n1,-5,3,0.5\n"
+                                   "2,-4,2,0.4\n")
+    (run / "validation.csv").write_text("episode,reward,intrusions,actions_per_aircraft\n"
+                                        "2,-3,1,0.2\n")
+    training_curves({"r": str(run)}, str(tmp_path / "c.png"))
+    assert (tmp_path / "s.png").stat().st_size > 10000 and (tmp_path / "c.png").exists()
