@@ -101,7 +101,7 @@ def main(argv=None) -> int:
             p.error("--model is required unless --policy none")
         from atcsim.learn.policy import Policy
         policy = Policy.load(a.model)
-        env_config = {k: v for k, v in policy.env_config.items() if k != "num_aircraft"}
+        env_config = policy.env_config_any_size()
     for key, value in (("env", a.env), ("num_neighbours", a.neighbours),
                        ("termination", a.termination)):
         if value is not None:

@@ -111,7 +111,7 @@ def run_grid(runs: List[Run], profile: Dict, out_dir: str, endpoints: List[str],
                 continue
             open(os.path.join(run_dir, "trained"), "w").close()
             policy = Policy.load(_best_model(run_dir))
-            env_config = {k2: v for k2, v in policy.env_config.items() if k2 != "num_aircraft"}
+            env_config = policy.env_config_any_size()
             result = evaluate(env_config, policy, run.test_counts, profile["scenarios"],
                               endpoints[0], policy_name="model")
             with open(os.path.join(run_dir, "eval.json"), "w") as f:

@@ -10,7 +10,7 @@ from pettingzoo import ParallelEnv
 
 from atcsim.connection import Connection
 from atcsim.local_server import LocalServer
-from atcsim.remote_pool import RemotePool
+from atcsim.remote_pool import RemotePool, close_quietly
 from atcsim.spec import ConfigLike
 
 
@@ -96,18 +96,10 @@ class AtcsimParallelEnv(ParallelEnv):
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         return obs, rewards, terminations, truncations, infos
 
-    def close(self):
-        pool = getattr(self, "_pool", None)
-        try:
-            if pool is not None:
-                pool.close()
-        except Exception:
-            pass  # the server may already be gone
-        if getattr(self, "_connection", None) is not None:
-            self._connection.close()
-        if getattr(self, "_server", None) is not None:
-            self._server.stop()
-            self._server = None
+    def close(self) -> None:
+        close_quietly(getattr(self, "_pool", None), getattr(self, "_connection", None),
+                      getattr(self, "_server", None))
+        self._pool = self._connection = self._server = None
 
     def __del__(self):
         try:

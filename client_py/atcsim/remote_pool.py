@@ -67,6 +67,20 @@ class Batch:
             state=tensor_to_numpy(b.state) if b.HasField("state") else None)
 
 
+def close_quietly(pool: Optional["RemotePool"], connection, server) -> None:
+    """Closes an env's pool, connection and private server, in that order, ignoring a server
+    that is already gone (envs call it from close() and __del__)."""
+    try:
+        if pool is not None:
+            pool.close()
+    except Exception:
+        pass
+    if connection is not None:
+        connection.close()
+    if server is not None:
+        server.stop()
+
+
 class RemotePool:
     """``num_envs`` envs of one config on the server behind ``connection``."""
 
@@ -118,8 +132,10 @@ class RemotePool:
         """Steps envs and waits."""
         return self.wait(self.step_async(actions, env_ids))
 
-    def close(self) -> None:
-        """Frees the pool on the server (idempotent)."""
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Frees the pool on the server (idempotent). A short timeout: a server that is gone
+        must not stall the learner's shutdown (its idle timeout reclaims the pool anyway)."""
         if not self._closed:
             self._closed = True
-            self.connection.call("close", pb.CloseRequest(pool_id=self.pool_id))
+            request_id = self.connection.send("close", pb.CloseRequest(pool_id=self.pool_id))
+            self.connection.recv(request_id, timeout_s=timeout_s)

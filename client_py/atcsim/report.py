@@ -46,7 +46,7 @@ def main(argv=None) -> int:
         best = summary["best"][0]["path"] if summary["best"] else os.path.join(run_dir,
                                                                                "final.pt")
         policy = Policy.load(best)
-        env_config = {k: v for k, v in policy.env_config.items() if k != "num_aircraft"}
+        env_config = policy.env_config_any_size()
         result = evaluate(env_config, policy, [10, 15, 20], a.scenarios, server.endpoint)
         with open(os.path.join(a.out, "evaluation.json"), "w") as f:
             json.dump(result["table"], f, indent=1)

@@ -9,7 +9,7 @@ import numpy as np
 
 from atcsim.connection import Connection
 from atcsim.local_server import LocalServer
-from atcsim.remote_pool import Batch, RemotePool
+from atcsim.remote_pool import Batch, RemotePool, close_quietly
 from atcsim.spec import ConfigLike
 
 
@@ -101,17 +101,9 @@ class AtcsimVectorEnv:
         return self.step_wait(self.step_async(actions, env_ids))
 
     def close(self) -> None:
-        pool = getattr(self, "_pool", None)
-        try:
-            if pool is not None:
-                pool.close()
-        except Exception:
-            pass
-        if getattr(self, "_connection", None) is not None:
-            self._connection.close()
-        if getattr(self, "_server", None) is not None:
-            self._server.stop()
-            self._server = None
+        close_quietly(getattr(self, "_pool", None), getattr(self, "_connection", None),
+                      getattr(self, "_server", None))
+        self._pool = self._connection = self._server = None
 
     def __enter__(self):
         return self

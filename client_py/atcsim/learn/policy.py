@@ -19,6 +19,10 @@ class Policy:
         self.normalizer = normalizer
         self.env_config = env_config
 
+    def env_config_any_size(self) -> Dict[str, Any]:
+        """The training env config without its aircraft count, to evaluate on other sizes."""
+        return {k: v for k, v in self.env_config.items() if k != "num_aircraft"}
+
     @torch.no_grad()
     def __call__(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         if len(obs) == 0:

@@ -1,5 +1,0 @@
-if(EXISTS "/work/main/build-debug/core_rng_test_tests-b12d07c.cmake")
-  include("/work/main/build-debug/core_rng_test_tests-b12d07c.cmake")
-else()
-  add_test(core_rng_test_NOT_BUILT-b12d07c core_rng_test_NOT_BUILT-b12d07c)
-endif()

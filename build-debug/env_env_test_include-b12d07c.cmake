@@ -1,5 +1,0 @@
-if(EXISTS "/work/main/build-debug/env_env_test_tests-b12d07c.cmake")
-  include("/work/main/build-debug/env_env_test_tests-b12d07c.cmake")
-else()
-  add_test(env_env_test_NOT_BUILT-b12d07c env_env_test_NOT_BUILT-b12d07c)
-endif()

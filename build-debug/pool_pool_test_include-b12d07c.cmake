@@ -1,5 +1,0 @@
-if(EXISTS "/work/main/build-debug/pool_pool_test_tests-b12d07c.cmake")
-  include("/work/main/build-debug/pool_pool_test_tests-b12d07c.cmake")
-else()
-  add_test(pool_pool_test_NOT_BUILT-b12d07c pool_pool_test_NOT_BUILT-b12d07c)
-endif()

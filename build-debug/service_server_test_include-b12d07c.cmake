@@ -1,5 +1,0 @@
-if(EXISTS "/work/main/build-debug/service_server_test_tests-b12d07c.cmake")
-  include("/work/main/build-debug/service_server_test_tests-b12d07c.cmake")
-else()
-  add_test(service_server_test_NOT_BUILT-b12d07c service_server_test_NOT_BUILT-b12d07c)
-endif()
