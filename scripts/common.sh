@@ -14,7 +14,7 @@ DEB_PACKAGES=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-de
 # Training settings for a budget of minutes instead of the paper's 30,000 episodes, chosen by
 # measurement (docs/results.md): 8 envs per step with one update per 8 env steps, a lower initial
 # temperature and a stronger priority penalty.
-SHORT_BUDGET_TRAIN_ARGS="--num-envs 8 --update-every 8 --init-alpha 0.1 --torch-threads 2 --param reward.priority=-0.05"
+SHORT_BUDGET_TRAIN_ARGS="--num-envs 8 --update-every 8 --init-alpha 0.1 --torch-threads 2 --param reward.priority=-0.1"
 
 log() { printf '\n==> %s\n' "$*"; }
 
