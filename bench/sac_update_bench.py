@@ -7,6 +7,7 @@ whatever torch the running Python has, so torch builds can be compared on one ma
 
 import importlib.util
 import pathlib
+import sys
 import time
 
 import numpy as np
@@ -16,6 +17,7 @@ import torch
 _path = pathlib.Path(__file__).resolve().parents[1] / "client_py" / "atcsim" / "learn" / "sac.py"
 _spec = importlib.util.spec_from_file_location("atcsim_sac", _path)
 sac_module = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = sac_module  # dataclasses look their module up
 _spec.loader.exec_module(sac_module)
 
 
