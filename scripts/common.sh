@@ -52,9 +52,15 @@ setup_python() {
   "$VENV/bin/python" -m pip install -q -e "$ROOT/client_py[test,learn]" "$(protobuf_python_pin)"
 }
 
+# build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default).
 build_cpp() {
   local build_type="${1:-Release}" dir="${2:-$BUILD_DIR}"
-  log "building C++ ($build_type) in $dir"
+  shift $(($# < 2 ? $# : 2))
+  log "building C++ ($build_type) in $dir${*:+: $*}"
   cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" >/dev/null
-  cmake --build "$dir" -j "$(nproc)"
+  if [ "$#" -gt 0 ]; then
+    cmake --build "$dir" -j "$(nproc)" --target "$@"
+  else
+    cmake --build "$dir" -j "$(nproc)"
+  fi
 }

@@ -6,7 +6,7 @@
 #   ATCSIM_SCENARIOS      test scenarios per aircraft count (default 100)
 #   ATCSIM_TRAIN_ARGS     training arguments (default: the tuned short-budget settings below)
 source "$(dirname "$0")/common.sh"
-"$ROOT/scripts/setup.sh"
+"$ROOT/scripts/setup.sh" --main-only
 log "training and evaluating (report in $ROOT/report)"
 "$VENV/bin/python" -m atcsim.report --minutes "${ATCSIM_TRAIN_MINUTES:-12}" \
   --scenarios "${ATCSIM_SCENARIOS:-100}" --out "$ROOT/report" \
