@@ -90,3 +90,17 @@ def test_with_state_returns_positions(server):
     assert ((state[..., 0] >= 20) & (state[..., 0] <= 100)).all()
     assert (state[..., 3] == 1).all()
     env.close()
+
+
+def test_spinning_client_gets_the_same_results(server):
+    a = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 2, endpoint=server.endpoint, seed=3)
+    b = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 2, endpoint=server.endpoint, seed=3,
+                          spin_us=500)
+    oa, _ = a.reset()
+    ob, _ = b.reset()
+    for _ in range(20):
+        oa, ra, *_ = a.step(a.no_action())
+        ob, rb, *_ = b.step(b.no_action())
+    assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+    a.close()
+    b.close()

@@ -185,7 +185,9 @@ class Trainer:
         bar = None
         if self.progress:
             from tqdm import tqdm
-            bar = tqdm(total=c.episodes, initial=state["episodes"], unit="ep", dynamic_ncols=True)
+            # With a wall-clock budget the episode cap is only a bound: show counts, not an ETA.
+            bar = tqdm(total=None if c.max_minutes > 0 else c.episodes, initial=state["episodes"],
+                       unit="ep", dynamic_ncols=True, mininterval=2.0)
         recent: List[Dict] = []
         stop = False
         try:
