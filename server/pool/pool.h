@@ -22,8 +22,9 @@ struct FinishedEpisode {
   EpisodeMetrics metrics;
 };
 
-// Output of one batched call, for B envs in request order. Owned by the pool and reused across
-// calls, so steady-state stepping allocates nothing.
+// Output of one batched call, for B envs in request order. The service keeps one per pool and
+// reuses it across calls, so its large arrays are allocated once (small per-call bookkeeping,
+// such as the resolved env ids, is still allocated per call).
 struct BatchResult {
   std::vector<uint32_t> env_ids;
   std::vector<float> obs;                 // [B, A, obs_dim]
