@@ -229,7 +229,7 @@ class Trainer:
                            "exited": e["aircraft_exited"], "alpha": sac.alpha}
                     logs.episode(row)
                     recent = (recent + [row])[-20:]
-                    if bar:
+                    if bar is not None:
                         bar.update(1)
                         bar.set_postfix(reward=f"{np.mean([r['reward'] for r in recent]):.1f}",
                                         intr=f"{np.mean([r['intrusions'] for r in recent]):.1f}",
@@ -260,7 +260,7 @@ class Trainer:
                     obs[done_ids] = fresh
                     active[done_ids] = finfo["active"]
         finally:
-            if bar:
+            if bar is not None:
                 bar.close()
             checkpoint()
             policy_now().save(os.path.join(self.out_dir, "final.pt"),
