@@ -163,3 +163,14 @@ def test_pictures(server, tmp_path):
                                         "2,-3,1,0.2\n")
     training_curves({"r": str(run)}, str(tmp_path / "c.png"))
     assert (tmp_path / "s.png").stat().st_size > 10000 and (tmp_path / "c.png").exists()
+
+
+def test_trainer_with_a_time_budget_and_a_progress_bar(server, tmp_path):
+    config = TrainConfig(env="PA", num_aircraft=4, num_neighbours=2, episodes=1000,
+                         max_minutes=0.05, validate_every=1000, normalizer_episodes=1,
+                         params={"max_time_s": 50},
+                         sac=SACConfig(hidden=16, layers=1, batch_size=8, random_steps=5))
+    summary = Trainer(config, str(tmp_path / "t"), endpoint=server.endpoint,
+                      progress=True).run()
+    assert 0 < summary["episodes"] < 1000  # stopped by the budget, not the episode cap
+    assert summary["wall_s"] < 60
