@@ -78,6 +78,13 @@ void Pool::PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) con
   out->episodes.clear();
 }
 
+StepBuffers Pool::ViewFor(size_t b, BatchResult* out) const {
+  const size_t a = spec().num_agents, d = spec().obs_dim;
+  return StepBuffers{out->obs.data() + b * a * d, out->reward.data() + b * a,
+                     out->terminated.data() + b * a, out->truncated.data() + b * a,
+                     out->active.data() + b * a};
+}
+
 void Pool::WriteState(int b, const Env& env, BatchResult* out) const {
   const int a = spec().num_agents;
   const Simulator& sim = env.sim();
@@ -142,12 +149,9 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
     }
   }
   PrepareOutput(ids, out);
-  const size_t a = spec().num_agents, d = spec().obs_dim;
   threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
     for (int b = begin; b < end; ++b) {
-      StepBuffers view{out->obs.data() + b * a * d, out->reward.data() + b * a,
-                       out->terminated.data() + b * a, out->truncated.data() + b * a,
-                       out->active.data() + b * a};
+      const StepBuffers view = ViewFor(b, out);
       envs_[ids[b]]->ResetToScenario(scenarios_[b], view);  // validated scenario: cannot fail
       WriteState(b, *envs_[ids[b]], out);
     }
@@ -160,7 +164,7 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
                   ThreadPool* threads, BatchResult* out) {
   std::vector<uint32_t> ids;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
-  const size_t n = ids.size(), a = spec().num_agents, d = spec().obs_dim;
+  const size_t n = ids.size(), a = spec().num_agents;
   const size_t per_env = a * spec().action_dim;
   if (num_actions != n * per_env) {
     return InvalidField("actions.size", num_actions,
@@ -197,9 +201,7 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
     for (int b = begin; b < end; ++b) {
       Env& env = *envs_[ids[b]];
-      StepBuffers view{out->obs.data() + b * a * d, out->reward.data() + b * a,
-                       out->terminated.data() + b * a, out->truncated.data() + b * a,
-                       out->active.data() + b * a};
+      const StepBuffers view = ViewFor(b, out);
       if (env.episode_over()) {
         closed[b] = env.metrics();
         env.ResetToScenario(scenarios_[b], view);

@@ -78,6 +78,8 @@ class Pool {
   Pool(std::vector<std::unique_ptr<Env>> envs, std::vector<uint64_t> next_seeds, bool with_state);
   Status ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32_t>* ids) const;
   void PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const;
+  // The slice of `out` that batch position b writes.
+  StepBuffers ViewFor(size_t b, BatchResult* out) const;
   // Writes the per-aircraft outputs that come from the simulator: present and (optionally) state.
   void WriteState(int b, const Env& env, BatchResult* out) const;
   uint64_t TakeNextSeed(int env_id);

@@ -161,9 +161,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
     case v1::Request::kClose: {
       PoolEntry* entry;
       ATCSIM_RETURN_IF_ERROR(FindPool(client, request.close().pool_id(), &entry));
-      total_envs_ -= entry->pool->num_envs();
-      total_aircraft_ -= uint64_t(entry->pool->num_envs()) * entry->pool->spec().num_agents;
-      pools_.erase(request.close().pool_id());
+      ErasePool(pools_.find(request.close().pool_id()));
       response->mutable_close();
       return Status::Ok();
     }
@@ -178,13 +176,19 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
                 "close or stats)");
 }
 
+std::map<uint64_t, Service::PoolEntry>::iterator Service::ErasePool(
+    std::map<uint64_t, PoolEntry>::iterator it) {
+  const Pool& pool = *it->second.pool;
+  total_envs_ -= pool.num_envs();
+  total_aircraft_ -= uint64_t(pool.num_envs()) * pool.spec().num_agents;
+  return pools_.erase(it);
+}
+
 int Service::ReclaimIdle(double now_s) {
   int reclaimed = 0;
   for (auto it = pools_.begin(); it != pools_.end();) {
     if (now_s - it->second.last_used_s > options_.idle_timeout_s) {
-      total_envs_ -= it->second.pool->num_envs();
-      total_aircraft_ -= uint64_t(it->second.pool->num_envs()) * it->second.pool->spec().num_agents;
-      it = pools_.erase(it);
+      it = ErasePool(it);
       ++reclaimed;
     } else {
       ++it;

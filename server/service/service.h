@@ -67,6 +67,8 @@ class Service {
   Status HandleMake(const std::string& client, const v1::MakeRequest& req, double now_s,
                     v1::MakeResponse* out);
   Status FindPool(const std::string& client, uint64_t pool_id, PoolEntry** entry);
+  // Removes a pool and returns its envs and aircraft to the caps; returns the next entry.
+  std::map<uint64_t, PoolEntry>::iterator ErasePool(std::map<uint64_t, PoolEntry>::iterator it);
   void FillStats(v1::StatsResponse* out, double now_s) const;
 
   const ServiceOptions options_;
