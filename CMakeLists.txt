@@ -13,10 +13,44 @@ option(ATCSIM_BUILD_TESTS "Build the Catch2 tests" ON)
 option(ATCSIM_BUILD_BENCH "Build the benchmarks" ON)
 
 # -ffp-contract=off: no fused multiply-add contraction, so -march flags cannot change the bits.
-add_compile_options(-Wall -Wextra -Wpedantic -ffp-contract=off)
+# -fno-math-errno and -fno-trapping-math: nothing reads errno or the floating-point exception
+# flags, and keeping them exact turns a sqrt into a call and every select into a branch, which the
+# vectoriser must leave scalar. Neither changes a result: IEEE operations round the same.
+add_compile_options(-Wall -Wextra -Wpedantic -ffp-contract=off -fno-math-errno -fno-trapping-math)
 if(ATCSIM_WERROR)
   add_compile_options(-Werror)
 endif()
+
+# The x86-64 micro-architecture level. The hot loops (keys and counts, CPA features, drift)
+# vectorise at any level; AVX2 (v3) makes them 4 doubles wide, ~15% faster than the baseline's
+# SSE2 (README, benchmarks). The bits do not depend on it: no FMA contraction, and vector IEEE
+# operations round like scalar ones (scripts/test.sh compares a v3 build's digest with a baseline
+# one's). "auto" picks v3 when the configuring machine runs it; build portable binaries, e.g. a
+# Docker image for other hosts, with -DATCSIM_X86_LEVEL=none.
+set(ATCSIM_X86_LEVEL "auto" CACHE STRING "x86-64 level: auto, none, v2, v3 or v4")
+set_property(CACHE ATCSIM_X86_LEVEL PROPERTY STRINGS auto none v2 v3 v4)
+set(ATCSIM_X86_LEVEL_USED none)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  if(ATCSIM_X86_LEVEL STREQUAL "auto")
+    set(_probe "${CMAKE_BINARY_DIR}/CMakeFiles/atcsim_x86_v3_probe.cc")
+    file(WRITE "${_probe}"
+         "int main() { __builtin_cpu_init(); return __builtin_cpu_supports(\"x86-64-v3\") ? 0 : 1; }\n")
+    try_run(_v3_runs _v3_compiles "${CMAKE_BINARY_DIR}/CMakeFiles/atcsim_x86_v3_probe" "${_probe}")
+    if(_v3_compiles AND _v3_runs EQUAL 0)
+      set(ATCSIM_X86_LEVEL_USED v3)
+    endif()
+  elseif(ATCSIM_X86_LEVEL MATCHES "^v[234]$")
+    set(ATCSIM_X86_LEVEL_USED ${ATCSIM_X86_LEVEL})
+  elseif(NOT ATCSIM_X86_LEVEL STREQUAL "none")
+    message(FATAL_ERROR "ATCSIM_X86_LEVEL must be auto, none, v2, v3 or v4, not '${ATCSIM_X86_LEVEL}'")
+  endif()
+endif()
+if(NOT ATCSIM_X86_LEVEL_USED STREQUAL "none")
+  # -mno-fma: gcc 12's SLP vectoriser emits vfmaddsub despite -ffp-contract=off (seen in a test
+  # here), and a fused multiply-add rounds once where the baseline rounds twice.
+  add_compile_options(-march=x86-64-${ATCSIM_X86_LEVEL_USED} -mno-fma)
+endif()
+message(STATUS "atcsim: x86-64 level ${ATCSIM_X86_LEVEL_USED} (ATCSIM_X86_LEVEL=${ATCSIM_X86_LEVEL})")
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.2 REQUIRED)

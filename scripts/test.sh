@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Runs every test: installs what is missing, builds, runs the Catch2 suite and the pytest suite
-# (real atcsim-server processes on loopback), and checks that a Debug and a Release build produce
-# the same bits.
+# (real atcsim-server processes on loopback), and checks that a Debug build for the x86-64
+# baseline and the Release build (AVX2 where the machine has it) produce the same bits.
 source "$(dirname "$0")/common.sh"
 "$ROOT/scripts/setup.sh"
 
@@ -11,8 +11,9 @@ ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"
 log "Python client and integration tests (pytest, real server on loopback)"
 ATCSIM_BUILD_DIR="$BUILD_DIR" "$VENV/bin/python" -m pytest -q "$ROOT/tests/python"
 
-log "determinism across build types (Release vs Debug digests)"
-cmake -S "$ROOT" -B "$BUILD_DIR-debug" -G Ninja -DCMAKE_BUILD_TYPE=Debug >/dev/null
+log "determinism across build types and instruction sets (Release vs baseline Debug digests)"
+cmake -S "$ROOT" -B "$BUILD_DIR-debug" -G Ninja -DCMAKE_BUILD_TYPE=Debug \
+  -DATCSIM_X86_LEVEL=none >/dev/null
 cmake --build "$BUILD_DIR-debug" --target atcsim-digest -j "$(nproc)" >/dev/null
 release="$("$BUILD_DIR/atcsim-digest")"
 debug="$("$BUILD_DIR-debug/atcsim-digest")"

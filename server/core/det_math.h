@@ -66,17 +66,30 @@ inline void SinCosDeg(double deg, double* s, double* c) {
   }
 }
 
-// atan(x) for x >= 0 (fdlibm's argument reduction and polynomial).
-inline double AtanNonNegative(double x) {
-  constexpr double kHi[] = {4.63647609000806093515e-01, 7.85398163397448278999e-01,
-                            9.82793723247329054082e-01, 1.57079632679489655800e+00};
-  constexpr double kLo[] = {2.26987774529616870924e-17, 3.06161699786838301793e-17,
-                            1.39033110312309984516e-17, 6.12323399573676603587e-17};
+// fdlibm's atan constants: the reduction points' atan split into high and low parts, and the
+// series coefficients.
+inline constexpr double kAtanHi[] = {4.63647609000806093515e-01, 7.85398163397448278999e-01,
+                                     9.82793723247329054082e-01, 1.57079632679489655800e+00};
+inline constexpr double kAtanLo[] = {2.26987774529616870924e-17, 3.06161699786838301793e-17,
+                                     1.39033110312309984516e-17, 6.12323399573676603587e-17};
+
+// x * (the series of atan(x)/x - 1): atan(x) ~= x - AtanSeries(x) for the reduced x.
+inline double AtanSeries(double x) {
   constexpr double kT[] = {
       3.33333333333329318027e-01,  -1.99999999998764832476e-01, 1.42857142725034663711e-01,
       -1.11111104054623557880e-01, 9.09088713343650656196e-02,  -7.69187620504482999495e-02,
       6.66107313738753120669e-02,  -5.83357013379057348645e-02, 4.97687799461593236017e-02,
       -3.65315727442169155270e-02, 1.62858201153657823623e-02};
+  const double z = x * x;
+  const double w = z * z;
+  const double s1 =
+      z * (kT[0] + w * (kT[2] + w * (kT[4] + w * (kT[6] + w * (kT[8] + w * kT[10])))));
+  const double s2 = w * (kT[1] + w * (kT[3] + w * (kT[5] + w * (kT[7] + w * kT[9]))));
+  return x * (s1 + s2);
+}
+
+// atan(x) for x >= 0 (fdlibm's argument reduction and polynomial).
+inline double AtanNonNegative(double x) {
   int id;
   if (x < 0.4375) {
     id = -1;
@@ -93,26 +106,41 @@ inline double AtanNonNegative(double x) {
     id = 3;
     x = -1.0 / x;
   }
-  const double z = x * x;
-  const double w = z * z;
-  const double s1 =
-      z * (kT[0] + w * (kT[2] + w * (kT[4] + w * (kT[6] + w * (kT[8] + w * kT[10])))));
-  const double s2 = w * (kT[1] + w * (kT[3] + w * (kT[5] + w * (kT[7] + w * kT[9]))));
-  if (id < 0) return x - x * (s1 + s2);
-  return kHi[id] - ((x * (s1 + s2) - kLo[id]) - x);
+  if (id < 0) return x - AtanSeries(x);
+  return kAtanHi[id] - ((AtanSeries(x) - kAtanLo[id]) - x);
 }
 
-// atan2(y, x) in radians, in (-pi, pi]; atan2(0, 0) is 0.
-inline double Atan2(double y, double x) {
+// AtanNonNegative(x) for 0 <= x <= 1, bit for bit, with selects instead of branches so loops
+// over it vectorise and random drifts cost no mispredictions. The three bands' reductions are
+// written as one (a x - b) / (c + d x) whose coefficients make each band's IEEE operations the
+// same as AtanNonNegative's: 1 x and x / 1 are exact, and 0 - (s - x) == x - s here.
+inline double AtanUnit(double x) {
+  const bool band_low = x < 0.4375;
+  const bool band_0 = !band_low & (x < 0.6875);  // & not &&: no branch
+  const double a = band_0 ? 2.0 : 1.0;
+  const double b = band_low ? 0.0 : 1.0;
+  const double c = band_0 ? 2.0 : 1.0;
+  const double d = band_low ? 0.0 : 1.0;
+  const double hi = band_low ? 0.0 : (band_0 ? kAtanHi[0] : kAtanHi[1]);
+  const double lo = band_low ? 0.0 : (band_0 ? kAtanLo[0] : kAtanLo[1]);
+  const double r = (a * x - b) / (c + d * x);
+  return hi - ((AtanSeries(r) - lo) - r);
+}
+
+// |atan2(y, x)| in radians, in [0, pi], for finite y and x, without branches; 0 for (0, 0).
+inline double AbsAtan2(double y, double x) {
   const double ay = std::fabs(y), ax = std::fabs(x);
-  if (ax == 0.0 && ay == 0.0) return 0.0;
-  double r;
-  if (ay <= ax) {
-    r = AtanNonNegative(ay / ax);
-  } else {
-    r = kPi / 2 - AtanNonNegative(ax / ay);
-  }
-  if (x < 0) r = kPi - r;
+  const bool swap = ay > ax;
+  const double num = swap ? ax : ay;
+  const double den = swap ? ay : ax;  // 0 only for (0, 0), where 0 / 1 gives atan 0
+  const double t = AtanUnit(num / (den == 0.0 ? 1.0 : den));
+  const double r = swap ? kPi / 2 - t : t;
+  return x < 0 ? kPi - r : r;
+}
+
+// atan2(y, x) in radians, in (-pi, pi], for finite y and x; atan2(0, 0) is 0.
+inline double Atan2(double y, double x) {
+  const double r = AbsAtan2(y, x);
   return y < 0 ? -r : r;
 }
 

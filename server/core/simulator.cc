@@ -126,21 +126,6 @@ double Simulator::DistanceToExit(int i) const {
   return std::sqrt(dx * dx + dy * dy);
 }
 
-void Simulator::DriftSinCos(int i, double* s, double* c) const {
-  const double dx = exit_x_[i] - x_[i], dy = exit_y_[i] - y_[i];
-  const double d = std::sqrt(dx * dx + dy * dy);
-  if (d == 0.0) {
-    *s = 0.0;
-    *c = 1.0;
-    return;
-  }
-  // Unit vector to the exit is (sin b, cos b); sin(b - h) and cos(b - h) by the angle-difference
-  // identities.
-  const double sb = dx / d, cb = dy / d;
-  *s = sb * heading_cos_[i] - cb * heading_sin_[i];
-  *c = cb * heading_cos_[i] + sb * heading_sin_[i];
-}
-
 double Simulator::DriftDeg(int i) const {
   double s, c;
   DriftSinCos(i, &s, &c);

@@ -4,6 +4,7 @@
 #define ATCSIM_SERVER_CORE_SIMULATOR_H_
 
 #include <Eigen/Core>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -72,8 +73,30 @@ class Simulator {
   double DistanceToExit(int i) const;
   // Bearing to the exit minus heading, in degrees, in [-180, 180].
   double DriftDeg(int i) const;
-  // sin and cos of the drift, from the unit vectors (no angle is formed).
-  void DriftSinCos(int i, double* s, double* c) const;
+  // sin and cos of the drift, from the unit vectors (no angle is formed); (0, 1) on the exit
+  // point itself.
+  void DriftSinCos(int i, double* s, double* c) const {
+    double distance;
+    const bool at_exit = DriftSinCosUnchecked(i, s, c, &distance);
+    *s = at_exit ? 0.0 : *s;
+    *c = at_exit ? 1.0 : *c;
+  }
+  // DriftSinCos without the exit-point case, where it gives zeros (of either sign) and returns
+  // true; *distance is DistanceToExit(i), bit for bit. Inline and branch-free, so a loop over
+  // aircraft vectorises.
+  bool DriftSinCosUnchecked(int i, double* s, double* c, double* distance) const {
+    const double dx = exit_x_[i] - x_[i], dy = exit_y_[i] - y_[i];
+    const double d = std::sqrt(dx * dx + dy * dy);
+    *distance = d;
+    const bool at_exit = d == 0.0;
+    const double safe_d = at_exit ? 1.0 : d;
+    // Unit vector to the exit is (sin b, cos b); sin(b - h) and cos(b - h) by the
+    // angle-difference identities.
+    const double sb = dx / safe_d, cb = dy / safe_d;
+    *s = sb * heading_cos_[i] - cb * heading_sin_[i];
+    *c = cb * heading_cos_[i] + sb * heading_sin_[i];
+    return at_exit;
+  }
 
   // Intrusions over the whole episode (pair x sub-step).
   int64_t total_intrusions() const { return total_intrusions_; }

@@ -44,7 +44,8 @@ Status Env::ResetToScenario(const Scenario& scenario, const StepBuffers& out) {
   last_executed_.clear();
   last_terms_ = RewardTerms{};
   std::fill(was_present_.begin(), was_present_.end(), 1);
-  drift_.Update(sim_, was_present_.data());
+  observer_.ForgetNeighbours();
+  drift_.Update(sim_);
   observer_.Build(sim_, drift_, was_present_.data(), out.obs);
   std::fill(out.reward, out.reward + spec_.num_agents, 0.0f);
   std::fill(out.terminated, out.terminated + spec_.num_agents, 0);
@@ -90,7 +91,7 @@ Status Env::Step(const float* actions, const StepBuffers& out) {
   last_executed_.clear();
   if (config_.use_priority) {
     for (int i = 0; i < m; ++i) {
-      if (was_present_[i] && actions[2 * i] > 0.0f) ++events.positive_priorities;
+      events.positive_priorities += was_present_[i] & (actions[2 * i] > 0.0f);  // no branch
     }
     const int chosen =
         PriorityFilterInto(actions, 2, was_present_.data(), m, config_.priority_k, chosen_.data());
@@ -109,7 +110,7 @@ Status Env::Step(const float* actions, const StepBuffers& out) {
     events.intrusions += sim_.Advance();
   }
 
-  drift_.Update(sim_, was_present_.data());  // was_present_ covers every present aircraft
+  drift_.Update(sim_);
   last_terms_ = ComputeReward(config_.reward, sim_, drift_, events);
   const float reward = static_cast<float>(last_terms_.total());
   const bool all_exited = sim_.num_present() == 0;

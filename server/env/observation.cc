@@ -11,6 +11,34 @@ namespace atcsim {
 namespace {
 constexpr int kStandardOwn = 4, kStandardPerNeighbour = 8;
 constexpr int kBadeaOwn = 4, kBadeaPerNeighbour = 5;
+
+// Features 1..7 of `count` standard neighbour blocks (0 is the present flag), one row f0..f6 per
+// feature (separate restrict parameters: gcc 12 leaves the loop scalar when the rows are derived
+// from one pointer inside), indexed by neighbour rank: the relative position and velocity in the
+// observer's frame (y ahead along the heading h = (sin, cos), x to the right r = (cos, -sin)), the
+// distance, and the time to and distance at the closest point of approach. Branch-free over arrays,
+// so the divisions and square roots of different neighbours share vector instructions.
+__attribute__((noinline)) void StandardNeighbourFeatures(
+    size_t count, double hs, double hc, double cap_h, const double* __restrict rx,
+    const double* __restrict ry, const double* __restrict ux, const double* __restrict uy,
+    const double* __restrict key, float* __restrict f0, float* __restrict f1, float* __restrict f2,
+    float* __restrict f3, float* __restrict f4, float* __restrict f5, float* __restrict f6) {
+  for (size_t r = 0; r < count; ++r) {
+    const double uu = ux[r] * ux[r] + uy[r] * uy[r];
+    // Hours to closest approach: uu == 0 implies a zero numerator, so dividing by DBL_MIN
+    // instead gives 0.
+    double t_h = -(rx[r] * ux[r] + ry[r] * uy[r]) / std::max(uu, DBL_MIN);
+    t_h = std::min(std::max(t_h, 0.0), cap_h);
+    const double cx = rx[r] + ux[r] * t_h, cy = ry[r] + uy[r] * t_h;
+    f0[r] = static_cast<float>(rx[r] * hc - ry[r] * hs);
+    f1[r] = static_cast<float>(rx[r] * hs + ry[r] * hc);
+    f2[r] = static_cast<float>(ux[r] * hc - uy[r] * hs);
+    f3[r] = static_cast<float>(ux[r] * hs + uy[r] * hc);
+    f4[r] = static_cast<float>(std::sqrt(key[r]));
+    f5[r] = static_cast<float>(t_h * 3600.0);
+    f6[r] = static_cast<float>(std::sqrt(cx * cx + cy * cy));
+  }
+}
 }  // namespace
 
 ObservationBuilder::ObservationBuilder(const EnvConfig& config)
@@ -19,20 +47,26 @@ ObservationBuilder::ObservationBuilder(const EnvConfig& config)
                    ? kStandardOwn + kStandardPerNeighbour * config.num_neighbours
                    : kBadeaOwn + kBadeaPerNeighbour * config.num_neighbours),
       best_key_(config.num_neighbours),
-      best_index_(config.num_neighbours) {}
+      best_index_(config.num_neighbours) {
+  for (std::vector<double>* v : {&pair_.rx, &pair_.ry, &pair_.ux, &pair_.uy}) {
+    v->resize(config.num_neighbours);
+  }
+  pair_.feature.resize((kStandardPerNeighbour - 1) * config.num_neighbours);
+}
 
-int ObservationBuilder::SelectNearest(int self_index) {
+void ObservationBuilder::ForgetNeighbours() { std::fill(hint_.begin(), hint_.end(), -1); }
+
+int ObservationBuilder::ScanNearest(int want) {
   const int n = config_.num_neighbours;
   const int p = static_cast<int>(keys_.size());
-  double* __restrict keys = keys_.data();
+  const double* __restrict keys = keys_.data();
   double* __restrict best_key = best_key_.data();
   int* __restrict best_index = best_index_.data();
-  if (self_index >= 0) keys[self_index] = INFINITY;  // never selected
   for (int m = 0; m < n; ++m) best_key[m] = INFINITY;
   double worst = INFINITY;
   for (int k = 0; k < p; ++k) {
     const double key = keys[k];
-    // Rarely taken once the list fills. Strict <: an equal key never displaces a lower slot.
+    // Strict <: an equal key never displaces a lower k.
     if (key < worst) {
       int pos = n - 1;
       while (pos > 0 && key < best_key[pos - 1]) {
@@ -45,20 +79,83 @@ int ObservationBuilder::SelectNearest(int self_index) {
       worst = best_key[n - 1];
     }
   }
-  return std::min(n, p - (self_index >= 0 ? 1 : 0));
+  return want;
+}
+
+template <typename KeyOf>
+int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of) {
+  const int n = config_.num_neighbours;
+  const int p = static_cast<int>(keys_.size());
+  double* __restrict keys = keys_.data();
+  double* __restrict best_key = best_key_.data();
+  int* __restrict best_index = best_index_.data();
+  int* hint = hint_.data() + static_cast<size_t>(observer) * n;
+  const int want = std::min(n, p - (self_index >= 0 ? 1 : 0));
+
+  // Any n distinct other present aircraft lie within the largest of their keys, so the n nearest
+  // do too: when nothing else does, those n are the n nearest. Last step's neighbours usually
+  // still are, which turns the selection into a count fused with the key loop.
+  bool hinted = want == n && hint[0] >= 0;
+  double bound = -INFINITY;
+  for (int r = 0; r < n && hinted; ++r) {
+    const int k = index_of_slot_[hint[r]];
+    hinted = k >= 0;
+    if (hinted) {
+      best_index[r] = k;
+      best_key[r] = key_of(k);  // the same expression as below, so the same bits
+      bound = std::max(bound, best_key[r]);
+    }
+  }
+  if (!hinted) bound = -INFINITY;  // admits nothing
+  int64_t within = 0;              // 64-bit, the width of the keys, so the loop vectorises
+  for (int k = 0; k < p; ++k) {
+    const double key = key_of(k);
+    keys[k] = key;
+    within += key <= bound;
+  }
+  const int64_t self_within = self_index >= 0 && keys[self_index] <= bound ? 1 : 0;
+  int count;
+  if (hinted && within == n + self_within) {
+    // Order by (key, k); last step's order usually still holds, so this rarely moves anything.
+    for (int a = 1; a < n; ++a) {
+      const double key = best_key[a];
+      const int index = best_index[a];
+      int pos = a;
+      while (pos > 0 && (key < best_key[pos - 1] ||
+                         (key == best_key[pos - 1] && index < best_index[pos - 1]))) {
+        best_key[pos] = best_key[pos - 1];
+        best_index[pos] = best_index[pos - 1];
+        --pos;
+      }
+      best_key[pos] = key;
+      best_index[pos] = index;
+    }
+    count = n;
+  } else {
+    if (self_index >= 0) keys[self_index] = INFINITY;  // never selected
+    count = ScanNearest(want);
+  }
+  if (count == n) {
+    for (int r = 0; r < n; ++r) hint[r] = slot_[best_index[r]];
+  } else {
+    hint[0] = -1;
+  }
+  return count;
 }
 
 void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
                                const uint8_t* observe, float* obs) {
   const std::vector<int>& present = sim.present_list();
   const size_t p = present.size();
+  const int m = sim.num_aircraft();
   px_.resize(p);
   py_.resize(p);
   pvx_.resize(p);
   pvy_.resize(p);
   keys_.resize(p);
   slot_.assign(present.begin(), present.end());
-  index_of_slot_.assign(sim.num_aircraft(), -1);
+  index_of_slot_.assign(m, -1);
+  hint_.resize(static_cast<size_t>(m) * config_.num_neighbours, -1);
   for (size_t k = 0; k < p; ++k) {
     const int j = present[k];
     px_[k] = sim.x(j);
@@ -67,7 +164,6 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
     pvy_[k] = sim.vy_kt(j);
     index_of_slot_[j] = static_cast<int>(k);
   }
-  const int m = sim.num_aircraft();
   for (int i = 0; i < m; ++i) {
     float* out = obs + static_cast<long>(i) * obs_dim_;
     if (!observe[i]) {
@@ -84,43 +180,42 @@ void ObservationBuilder::BuildStandard(const Simulator& sim, const DriftCache& d
                                        float* out) {
   out[0] = static_cast<float>(drift.sin[i]);
   out[1] = static_cast<float>(drift.cos[i]);
-  out[2] = static_cast<float>(sim.DistanceToExit(i));
+  out[2] = static_cast<float>(drift.distance_nm[i]);
   out[3] = static_cast<float>(sim.speed_kt(i));
 
   const double xi = sim.x(i), yi = sim.y(i);
-  const size_t p = keys_.size();
-  for (size_t k = 0; k < p; ++k) {
-    const double dx = px_[k] - xi, dy = py_[k] - yi;
-    keys_[k] = dx * dx + dy * dy;
-  }
-  const int count = SelectNearest(index_of_slot_[i]);
-  // Own frame: y ahead along the heading h = (sin, cos), x to the right r = (cos, -sin).
-  const double hs = sim.heading_sin(i), hc = sim.heading_cos(i);
+  const double* __restrict px = px_.data();
+  const double* __restrict py = py_.data();
+  const int count = SelectNearest(i, index_of_slot_[i], [=](int k) {
+    const double dx = px[k] - xi, dy = py[k] - yi;
+    return dx * dx + dy * dy;
+  });
+  // Gather the neighbours' relative states, then compute their features lane by lane.
   const double vxi = sim.vx_kt(i), vyi = sim.vy_kt(i);
-  const double cap_h = config_.cpa_time_cap_s / 3600.0;
+  double* __restrict rx = pair_.rx.data();
+  double* __restrict ry = pair_.ry.data();
+  double* __restrict ux = pair_.ux.data();
+  double* __restrict uy = pair_.uy.data();
+  for (int r = 0; r < count; ++r) {
+    const int k = best_index_[r];
+    rx[r] = px[k] - xi;
+    ry[r] = py[k] - yi;
+    ux[r] = pvx_[k] - vxi;
+    uy[r] = pvy_[k] - vyi;
+  }
+  const int n = config_.num_neighbours;
+  float* f = pair_.feature.data();
+  StandardNeighbourFeatures(count, sim.heading_sin(i), sim.heading_cos(i),
+                            config_.cpa_time_cap_s / 3600.0, rx, ry, ux, uy, best_key_.data(), f,
+                            f + n, f + 2 * n, f + 3 * n, f + 4 * n, f + 5 * n, f + 6 * n);
   float* nb = out + kStandardOwn;
-  for (int n = 0; n < config_.num_neighbours; ++n, nb += kStandardPerNeighbour) {
-    if (n >= count) {
+  for (int r = 0; r < n; ++r, nb += kStandardPerNeighbour) {
+    if (r >= count) {
       std::fill(nb, nb + kStandardPerNeighbour, 0.0f);
       continue;
     }
-    const int k = best_index_[n];
-    const double px = px_[k] - xi, py = py_[k] - yi;
-    const double ux = pvx_[k] - vxi, uy = pvy_[k] - vyi;
-    const double uu = ux * ux + uy * uy;
-    // Hours to closest approach, branch-free: uu == 0 implies a zero numerator, so dividing by
-    // DBL_MIN instead gives 0.
-    double t_h = -(px * ux + py * uy) / std::max(uu, DBL_MIN);
-    t_h = std::min(std::max(t_h, 0.0), cap_h);
-    const double cx = px + ux * t_h, cy = py + uy * t_h;
     nb[0] = 1.0f;
-    nb[1] = static_cast<float>(px * hc - py * hs);
-    nb[2] = static_cast<float>(px * hs + py * hc);
-    nb[3] = static_cast<float>(ux * hc - uy * hs);
-    nb[4] = static_cast<float>(ux * hs + uy * hc);
-    nb[5] = static_cast<float>(std::sqrt(best_key_[n]));
-    nb[6] = static_cast<float>(t_h * 3600.0);
-    nb[7] = static_cast<float>(std::sqrt(cx * cx + cy * cy));
+    for (int j = 0; j < kStandardPerNeighbour - 1; ++j) nb[1 + j] = f[j * n + r];
   }
 }
 
@@ -134,13 +229,15 @@ void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drif
   const double xi = sim.x(i), yi = sim.y(i);
   const double ahead_h = config_.badea_lookahead_s / 3600.0;
   const double vxi = sim.vx_kt(i), vyi = sim.vy_kt(i);
-  const size_t p = keys_.size();
-  for (size_t k = 0; k < p; ++k) {
-    const double px = px_[k] - xi + (pvx_[k] - vxi) * ahead_h;
-    const double py = py_[k] - yi + (pvy_[k] - vyi) * ahead_h;
-    keys_[k] = px * px + py * py;
-  }
-  const int count = SelectNearest(index_of_slot_[i]);
+  const double* __restrict px = px_.data();
+  const double* __restrict py = py_.data();
+  const double* __restrict pvx = pvx_.data();
+  const double* __restrict pvy = pvy_.data();
+  const int count = SelectNearest(i, index_of_slot_[i], [=](int k) {
+    const double ax = px[k] - xi + (pvx[k] - vxi) * ahead_h;
+    const double ay = py[k] - yi + (pvy[k] - vyi) * ahead_h;
+    return ax * ax + ay * ay;
+  });
   float* nb = out + kBadeaOwn;
   const float pad = static_cast<float>(config_.badea_pad_distance_nm);
   for (int n = 0; n < config_.num_neighbours; ++n, nb += kBadeaPerNeighbour) {
@@ -151,7 +248,7 @@ void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drif
       continue;
     }
     const int k = best_index_[n];
-    const double dx = px_[k] - xi, dy = py_[k] - yi;
+    const double dx = px[k] - xi, dy = py[k] - yi;
     nb[0] = static_cast<float>(std::sqrt(dx * dx + dy * dy));
     nb[1] = static_cast<float>(std::sqrt(best_key_[n]));
     nb[2] = static_cast<float>(dx);
@@ -160,16 +257,32 @@ void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drif
   }
 }
 
-void DriftCache::Update(const Simulator& sim, const uint8_t* which) {
+namespace {
+// Kept out of line: inlined after the resizes, gcc 12 no longer vectorises the loop.
+__attribute__((noinline)) void FillDrift(const Simulator& sim, double* __restrict s,
+                                         double* __restrict c, double* __restrict abs_deg,
+                                         double* __restrict distance) {
+  const int m = sim.num_aircraft();
+  for (int i = 0; i < m; ++i) {
+    double raw_s, raw_c;
+    const bool at_exit = sim.DriftSinCosUnchecked(i, &raw_s, &raw_c, &distance[i]);
+    s[i] = at_exit ? 0.0 : raw_s;
+    c[i] = at_exit ? 1.0 : raw_c;
+    // From the raw values, so gcc computes them unconditionally and vectorises; on the exit point
+    // both (±0, ±0) and (0, 1) give 0.
+    abs_deg[i] = detmath::AbsAtan2(raw_s, raw_c) * detmath::kRadToDeg;
+  }
+}
+}  // namespace
+
+void DriftCache::Update(const Simulator& sim) {
   const int m = sim.num_aircraft();
   sin.resize(m);
   cos.resize(m);
   abs_deg.resize(m);
-  for (int i = 0; i < m; ++i) {
-    if (!which[i]) continue;
-    sim.DriftSinCos(i, &sin[i], &cos[i]);
-    abs_deg[i] = std::fabs(detmath::Atan2(sin[i], cos[i])) * detmath::kRadToDeg;
-  }
+  distance_nm.resize(m);
+  // Every slot, removed ones too: a straight branch-free loop is cheaper than skipping them.
+  FillDrift(sim, sin.data(), cos.data(), abs_deg.data(), distance_nm.data());
 }
 
 }  // namespace atcsim

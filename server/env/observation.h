@@ -11,14 +11,15 @@
 
 namespace atcsim {
 
-// Per-step drift of the aircraft an env observes: computed once, read by the observation and
-// the reward.
+// Per-step drift and distance to exit of every aircraft: computed once, read by the observation
+// and the reward.
 struct DriftCache {
-  std::vector<double> sin, cos;  // sin and cos of bearing-to-exit minus heading
-  std::vector<double> abs_deg;   // |drift| in degrees, in [0, 180]
+  std::vector<double> sin, cos;     // sin and cos of bearing-to-exit minus heading
+  std::vector<double> abs_deg;      // |drift| in degrees, in [0, 180]
+  std::vector<double> distance_nm;  // straight-line distance to the exit (DistanceToExit)
 
-  // Recomputes the entries of every slot with which[slot] != 0; others keep stale values.
-  void Update(const Simulator& sim, const uint8_t* which);
+  // Recomputes every slot's entries (a removed aircraft's from where it left).
+  void Update(const Simulator& sim);
 };
 
 // Builds per-agent observations into a caller-owned [num_aircraft, obs_dim] float buffer. Holds
@@ -31,15 +32,24 @@ class ObservationBuilder {
   // Features per agent.
   int obs_dim() const { return obs_dim_; }
 
+  // Forgets the neighbour hints of the last episode (call when the env resets to a new scenario).
+  // Hints only speed the selection up: a stale hint gives the same observation, more slowly.
+  void ForgetNeighbours();
+
   // Writes the observation of every slot with observe[slot] != 0 (zeros elsewhere). Neighbours
   // are the present aircraft other than the observer, nearest first (ties: lower slot first).
   // `drift` must be up to date for the observed slots.
   void Build(const Simulator& sim, const DriftCache& drift, const uint8_t* observe, float* obs);
 
  private:
-  // Selects the num_neighbours smallest keys_[k] (k != self_index), ascending, into best_*;
-  // returns how many were found.
-  int SelectNearest(int self_index);
+  // Sets keys_[k] = key_of(k) for every present k and selects the num_neighbours smallest
+  // (k != self_index) by (key, k), ascending, into best_*; returns how many. Uses and updates the
+  // hint of slot `observer`.
+  template <typename KeyOf>
+  int SelectNearest(int observer, int self_index, KeyOf key_of);
+  // Insertion scan over keys_ (self already excluded): the fallback when the hint does not
+  // settle the selection. Returns `want`.
+  int ScanNearest(int want);
   void BuildStandard(const Simulator& sim, const DriftCache& drift, int i, float* out);
   void BuildBadea(const Simulator& sim, const DriftCache& drift, int i, float* out);
 
@@ -49,8 +59,18 @@ class ObservationBuilder {
   // once per observer).
   std::vector<double> px_, py_, pvx_, pvy_, keys_;
   std::vector<int> slot_, index_of_slot_;
+  // The selection's result, nearest first.
   std::vector<double> best_key_;
   std::vector<int> best_index_;
+  // Per slot, the slots of its last num_neighbours neighbours (-1: none). Any num_neighbours
+  // distinct present aircraft bound the nearest ones from above, so last step's list usually
+  // turns the selection into a count fused with the key loop.
+  std::vector<int> hint_;
+  // One observer's neighbours as arrays (relative position and velocity; features by row).
+  struct NeighbourScratch {
+    std::vector<double> rx, ry, ux, uy;
+    std::vector<float> feature;
+  } pair_;
 };
 
 }  // namespace atcsim

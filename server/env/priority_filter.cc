@@ -4,6 +4,23 @@ namespace atcsim {
 
 int PriorityFilterInto(const float* priorities, int stride, const uint8_t* eligible, int num_slots,
                        int k, int* out) {
+  if (k == 1) {
+    // The default k, as a running arg-max with selects: random priorities would mispredict the
+    // general insertion's branches half the time.
+    int best = -1;
+    float best_p = 0.0f;
+    for (int i = 0; i < num_slots; ++i) {
+      const float p = priorities[static_cast<long>(i) * stride];
+      // Strict >: the lower slot keeps a tie. p >= 0 is false for NaN.
+      const bool take =
+          (eligible == nullptr || eligible[i] != 0) & (p >= 0.0f) & ((best < 0) | (p > best_p));
+      best = take ? i : best;
+      best_p = take ? p : best_p;
+    }
+    if (best < 0) return 0;
+    out[0] = best;
+    return 1;
+  }
   int chosen = 0;
   for (int i = 0; i < num_slots; ++i) {
     if (eligible != nullptr && !eligible[i]) continue;

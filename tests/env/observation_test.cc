@@ -1,8 +1,15 @@
 #include "server/env/observation.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cfloat>
 #include <cmath>
+#include <cstring>
+#include <utility>
+#include <vector>
 
+#include "server/core/det_math.h"
+#include "server/core/rng.h"
 #include "tests/env/env_test_util.h"
 
 namespace atcsim {
@@ -116,6 +123,97 @@ TEST_CASE("Badea neighbours are sorted by predicted, not current, distance") {
               .ok());
   CHECK(b.obs[4] == Approx(14.0));  // first listed: aircraft 2, currently farther
   CHECK(b.obs[9] == Approx(12.0));
+}
+
+// The observation of slot i straight from the definition: every present other aircraft's key,
+// a full sort by (key, slot), the features of the first N. No hints, no vector loops: the
+// builder's fast paths must reproduce it bit for bit.
+std::vector<float> ReferenceObservation(const Env& env, int i) {
+  const Simulator& sim = env.sim();
+  const EnvConfig& c = env.config();
+  const bool badea = c.observation == ObservationKind::kBadea;
+  const double ahead_h = c.badea_lookahead_s / 3600.0;
+  std::vector<std::pair<double, int>> keyed;
+  for (int j : sim.present_list()) {
+    if (j == i) continue;
+    double ax = sim.x(j) - sim.x(i), ay = sim.y(j) - sim.y(i);
+    if (badea) {
+      ax = sim.x(j) - sim.x(i) + (sim.vx_kt(j) - sim.vx_kt(i)) * ahead_h;
+      ay = sim.y(j) - sim.y(i) + (sim.vy_kt(j) - sim.vy_kt(i)) * ahead_h;
+    }
+    keyed.push_back({ax * ax + ay * ay, j});
+  }
+  std::sort(keyed.begin(), keyed.end());
+  double ds, dc;
+  sim.DriftSinCos(i, &ds, &dc);
+  std::vector<float> out;
+  if (badea) {
+    out = {float(sim.speed_kt(i)), float(sim.speed_kt(i)), float(ds), float(dc)};
+  } else {
+    out = {float(ds), float(dc), float(sim.DistanceToExit(i)), float(sim.speed_kt(i))};
+  }
+  const double hs = sim.heading_sin(i), hc = sim.heading_cos(i);
+  const double cap_h = c.cpa_time_cap_s / 3600.0;
+  for (int n = 0; n < c.num_neighbours; ++n) {
+    if (n >= static_cast<int>(keyed.size())) {
+      const float pad = float(c.badea_pad_distance_nm);
+      if (badea) {
+        out.insert(out.end(), {pad, pad, 0, 0, 0});
+      } else {
+        out.insert(out.end(), 8, 0.0f);
+      }
+      continue;
+    }
+    const int j = keyed[n].second;
+    const double rx = sim.x(j) - sim.x(i), ry = sim.y(j) - sim.y(i);
+    if (badea) {
+      out.push_back(float(std::sqrt(rx * rx + ry * ry)));
+      out.push_back(float(std::sqrt(keyed[n].first)));
+      out.push_back(float(rx));
+      out.push_back(float(ry));
+      out.push_back(float(detmath::WrapDeg180(sim.heading_deg(j) - sim.heading_deg(i))));
+      continue;
+    }
+    const double ux = sim.vx_kt(j) - sim.vx_kt(i), uy = sim.vy_kt(j) - sim.vy_kt(i);
+    const double uu = ux * ux + uy * uy;
+    double t_h = -(rx * ux + ry * uy) / std::max(uu, DBL_MIN);
+    t_h = std::min(std::max(t_h, 0.0), cap_h);
+    const double cx = rx + ux * t_h, cy = ry + uy * t_h;
+    out.insert(out.end(),
+               {1.0f, float(rx * hc - ry * hs), float(rx * hs + ry * hc), float(ux * hc - uy * hs),
+                float(ux * hs + uy * hc), float(std::sqrt(keyed[n].first)), float(t_h * 3600.0),
+                float(std::sqrt(cx * cx + cy * cy))});
+  }
+  return out;
+}
+
+TEST_CASE("Observations equal a from-the-definition reference bit for bit over whole episodes") {
+  for (const char* name : {"SA", "PA", "RE"}) {
+    for (int m : {3, 10, 20}) {
+      for (int n : {1, 2, 4, 8, 12}) {
+        auto env = MakeEnv(name, m, n);
+        OwnedBuffers b(env->spec());
+        Rng rng(static_cast<uint64_t>(m * 100 + n));
+        std::vector<float> actions(static_cast<size_t>(m) * env->spec().action_dim);
+        for (uint64_t seed = 1; seed <= 2; ++seed) {
+          REQUIRE(env->Reset(seed, b.view()).ok());
+          int mismatches = 0;
+          while (!env->episode_over()) {
+            for (float& a : actions) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
+            REQUIRE(env->Step(actions.data(), b.view()).ok());
+            for (int i = 0; i < m; ++i) {
+              if (!b.active[i]) continue;
+              const std::vector<float> want = ReferenceObservation(*env, i);
+              const float* got = b.obs.data() + static_cast<long>(i) * env->spec().obs_dim;
+              if (std::memcmp(want.data(), got, want.size() * sizeof(float)) != 0) ++mismatches;
+            }
+          }
+          INFO(name << " M=" << m << " N=" << n << " seed " << seed);
+          CHECK(mismatches == 0);
+        }
+      }
+    }
+  }
 }
 
 }  // namespace

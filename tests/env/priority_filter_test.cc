@@ -1,6 +1,11 @@
 #include "server/env/priority_filter.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
+#include <vector>
+
+#include "server/core/rng.h"
 
 namespace atcsim {
 namespace {
@@ -45,6 +50,29 @@ TEST_CASE("Priority filter edge cases") {
     int out[1];
     CHECK(PriorityFilterInto(joint, 2, nullptr, 3, 1, out) == 1);
     CHECK(out[0] == 1);
+  }
+}
+
+TEST_CASE("Priority filter equals a sort-based reference on random inputs") {
+  Rng rng(11);
+  for (int trial = 0; trial < 5000; ++trial) {
+    const int slots = 1 + trial % 23;
+    const int k = 1 + trial % 4;
+    std::vector<float> p(slots);
+    std::vector<uint8_t> eligible(slots);
+    for (int i = 0; i < slots; ++i) {
+      // Coarse values, so ties are common.
+      p[i] = static_cast<float>(std::floor(rng.Uniform(-4.0, 4.0))) / 4.0f;
+      eligible[i] = rng.Uniform(0.0, 1.0) < 0.8;
+    }
+    std::vector<int> want;
+    for (int i = 0; i < slots; ++i) {
+      if (eligible[i] && p[i] >= 0.0f) want.push_back(i);
+    }
+    std::stable_sort(want.begin(), want.end(), [&](int a, int b) { return p[a] > p[b]; });
+    if (static_cast<int>(want.size()) > k) want.resize(k);
+    INFO("trial " << trial << ", k = " << k);
+    CHECK(PriorityFilter(p.data(), eligible.data(), slots, k) == want);
   }
 }
 

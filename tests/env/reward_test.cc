@@ -111,8 +111,7 @@ TEST_CASE("ComputeReward evaluates each coefficient independently") {
   c.action_cost = -3;
   StepEvents e{3, 2, 0.75, 4};
   DriftCache drift;
-  const uint8_t all[] = {1, 1};
-  drift.Update(sim, all);
+  drift.Update(sim);
   RewardTerms t = ComputeReward(c, sim, drift, e);
   CHECK(t.intrusion == -6.0);
   CHECK(t.turn_size == -0.375);
