@@ -19,10 +19,11 @@ constexpr int kBadeaOwn = 4, kBadeaPerNeighbour = 5;
 // distance, and the time to and distance at the closest point of approach. Branch-free over arrays,
 // so the divisions and square roots of different neighbours share vector instructions.
 __attribute__((noinline)) void StandardNeighbourFeatures(
-    size_t count, double hs, double hc, double cap_h, const double* __restrict rx,
-    const double* __restrict ry, const double* __restrict ux, const double* __restrict uy,
-    const double* __restrict key, float* __restrict f0, float* __restrict f1, float* __restrict f2,
-    float* __restrict f3, float* __restrict f4, float* __restrict f5, float* __restrict f6) {
+    size_t count, const double* __restrict hs, const double* __restrict hc, double cap_h,
+    const double* __restrict rx, const double* __restrict ry, const double* __restrict ux,
+    const double* __restrict uy, const double* __restrict key, float* __restrict f0,
+    float* __restrict f1, float* __restrict f2, float* __restrict f3, float* __restrict f4,
+    float* __restrict f5, float* __restrict f6) {
   for (size_t r = 0; r < count; ++r) {
     const double uu = ux[r] * ux[r] + uy[r] * uy[r];
     // Hours to closest approach: uu == 0 implies a zero numerator, so dividing by DBL_MIN
@@ -30,10 +31,10 @@ __attribute__((noinline)) void StandardNeighbourFeatures(
     double t_h = -(rx[r] * ux[r] + ry[r] * uy[r]) / std::max(uu, DBL_MIN);
     t_h = std::min(std::max(t_h, 0.0), cap_h);
     const double cx = rx[r] + ux[r] * t_h, cy = ry[r] + uy[r] * t_h;
-    f0[r] = static_cast<float>(rx[r] * hc - ry[r] * hs);
-    f1[r] = static_cast<float>(rx[r] * hs + ry[r] * hc);
-    f2[r] = static_cast<float>(ux[r] * hc - uy[r] * hs);
-    f3[r] = static_cast<float>(ux[r] * hs + uy[r] * hc);
+    f0[r] = static_cast<float>(rx[r] * hc[r] - ry[r] * hs[r]);
+    f1[r] = static_cast<float>(rx[r] * hs[r] + ry[r] * hc[r]);
+    f2[r] = static_cast<float>(ux[r] * hc[r] - uy[r] * hs[r]);
+    f3[r] = static_cast<float>(ux[r] * hs[r] + uy[r] * hc[r]);
     f4[r] = static_cast<float>(std::sqrt(key[r]));
     f5[r] = static_cast<float>(t_h * 3600.0);
     f6[r] = static_cast<float>(std::sqrt(cx * cx + cy * cy));
@@ -47,12 +48,7 @@ ObservationBuilder::ObservationBuilder(const EnvConfig& config)
                    ? kStandardOwn + kStandardPerNeighbour * config.num_neighbours
                    : kBadeaOwn + kBadeaPerNeighbour * config.num_neighbours),
       best_key_(config.num_neighbours),
-      best_index_(config.num_neighbours) {
-  for (std::vector<double>* v : {&pair_.rx, &pair_.ry, &pair_.ux, &pair_.uy}) {
-    v->resize(config.num_neighbours);
-  }
-  pair_.feature.resize((kStandardPerNeighbour - 1) * config.num_neighbours);
-}
+      best_index_(config.num_neighbours) {}
 
 void ObservationBuilder::ForgetNeighbours() { std::fill(hint_.begin(), hint_.end(), -1); }
 
@@ -164,20 +160,46 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
     pvy_[k] = sim.vy_kt(j);
     index_of_slot_[j] = static_cast<int>(k);
   }
+  const bool standard = config_.observation == ObservationKind::kStandard;
+  const int n = config_.num_neighbours;
+  const size_t max_pairs = static_cast<size_t>(m) * n;
+  if (standard) {
+    for (std::vector<double>* v :
+         {&pair_.rx, &pair_.ry, &pair_.ux, &pair_.uy, &pair_.key, &pair_.hs, &pair_.hc}) {
+      v->resize(max_pairs);
+    }
+    pair_.out.resize(max_pairs);
+    pair_.feature.resize((kStandardPerNeighbour - 1) * max_pairs);
+  }
+  size_t pairs = 0;
   for (int i = 0; i < m; ++i) {
     float* out = obs + static_cast<long>(i) * obs_dim_;
     if (!observe[i]) {
       std::fill(out, out + obs_dim_, 0.0f);
-    } else if (config_.observation == ObservationKind::kStandard) {
-      BuildStandard(sim, drift, i, out);
+    } else if (standard) {
+      pairs = QueueStandard(sim, drift, i, out, pairs);
     } else {
       BuildBadea(sim, drift, i, out);
     }
   }
+  if (!standard || pairs == 0) return;
+  // All observers' neighbour pairs in one branch-free pass: the divisions and square roots of
+  // different pairs overlap instead of each observer waiting on its own.
+  float* f = pair_.feature.data();
+  const size_t stride = max_pairs;
+  StandardNeighbourFeatures(
+      pairs, pair_.hs.data(), pair_.hc.data(), config_.cpa_time_cap_s / 3600.0, pair_.rx.data(),
+      pair_.ry.data(), pair_.ux.data(), pair_.uy.data(), pair_.key.data(), f, f + stride,
+      f + 2 * stride, f + 3 * stride, f + 4 * stride, f + 5 * stride, f + 6 * stride);
+  for (size_t q = 0; q < pairs; ++q) {
+    float* nb = pair_.out[q];
+    nb[0] = 1.0f;
+    for (int j = 0; j < kStandardPerNeighbour - 1; ++j) nb[1 + j] = f[j * stride + q];
+  }
 }
 
-void ObservationBuilder::BuildStandard(const Simulator& sim, const DriftCache& drift, int i,
-                                       float* out) {
+size_t ObservationBuilder::QueueStandard(const Simulator& sim, const DriftCache& drift, int i,
+                                         float* out, size_t pairs) {
   out[0] = static_cast<float>(drift.sin[i]);
   out[1] = static_cast<float>(drift.cos[i]);
   out[2] = static_cast<float>(drift.distance_nm[i]);
@@ -190,33 +212,26 @@ void ObservationBuilder::BuildStandard(const Simulator& sim, const DriftCache& d
     const double dx = px[k] - xi, dy = py[k] - yi;
     return dx * dx + dy * dy;
   });
-  // Gather the neighbours' relative states, then compute their features lane by lane.
   const double vxi = sim.vx_kt(i), vyi = sim.vy_kt(i);
-  double* __restrict rx = pair_.rx.data();
-  double* __restrict ry = pair_.ry.data();
-  double* __restrict ux = pair_.ux.data();
-  double* __restrict uy = pair_.uy.data();
-  for (int r = 0; r < count; ++r) {
-    const int k = best_index_[r];
-    rx[r] = px[k] - xi;
-    ry[r] = py[k] - yi;
-    ux[r] = pvx_[k] - vxi;
-    uy[r] = pvy_[k] - vyi;
-  }
-  const int n = config_.num_neighbours;
-  float* f = pair_.feature.data();
-  StandardNeighbourFeatures(count, sim.heading_sin(i), sim.heading_cos(i),
-                            config_.cpa_time_cap_s / 3600.0, rx, ry, ux, uy, best_key_.data(), f,
-                            f + n, f + 2 * n, f + 3 * n, f + 4 * n, f + 5 * n, f + 6 * n);
+  const double hs = sim.heading_sin(i), hc = sim.heading_cos(i);
   float* nb = out + kStandardOwn;
-  for (int r = 0; r < n; ++r, nb += kStandardPerNeighbour) {
+  for (int r = 0; r < config_.num_neighbours; ++r, nb += kStandardPerNeighbour) {
     if (r >= count) {
       std::fill(nb, nb + kStandardPerNeighbour, 0.0f);
       continue;
     }
-    nb[0] = 1.0f;
-    for (int j = 0; j < kStandardPerNeighbour - 1; ++j) nb[1 + j] = f[j * n + r];
+    const int k = best_index_[r];
+    pair_.rx[pairs] = px[k] - xi;
+    pair_.ry[pairs] = py[k] - yi;
+    pair_.ux[pairs] = pvx_[k] - vxi;
+    pair_.uy[pairs] = pvy_[k] - vyi;
+    pair_.key[pairs] = best_key_[r];
+    pair_.hs[pairs] = hs;
+    pair_.hc[pairs] = hc;
+    pair_.out[pairs] = nb;
+    ++pairs;
   }
+  return pairs;
 }
 
 void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drift, int i,

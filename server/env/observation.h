@@ -50,7 +50,10 @@ class ObservationBuilder {
   // Insertion scan over keys_ (self already excluded): the fallback when the hint does not
   // settle the selection. Returns `want`.
   int ScanNearest(int want);
-  void BuildStandard(const Simulator& sim, const DriftCache& drift, int i, float* out);
+  // Writes slot i's own features and zero blocks, and queues its neighbour pairs at index `pairs`
+  // onward for the batched feature pass; returns the new pair count.
+  size_t QueueStandard(const Simulator& sim, const DriftCache& drift, int i, float* out,
+                       size_t pairs);
   void BuildBadea(const Simulator& sim, const DriftCache& drift, int i, float* out);
 
   const EnvConfig config_;
@@ -66,9 +69,11 @@ class ObservationBuilder {
   // distinct present aircraft bound the nearest ones from above, so last step's list usually
   // turns the selection into a count fused with the key loop.
   std::vector<int> hint_;
-  // One observer's neighbours as arrays (relative position and velocity; features by row).
-  struct NeighbourScratch {
-    std::vector<double> rx, ry, ux, uy;
+  // Every (observer, neighbour) pair of one Build as arrays: relative position and velocity, key,
+  // the observer's heading, where its block goes, and the features by row.
+  struct PairQueue {
+    std::vector<double> rx, ry, ux, uy, key, hs, hc;
+    std::vector<float*> out;
     std::vector<float> feature;
   } pair_;
 };
