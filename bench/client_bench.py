@@ -2,12 +2,15 @@
 
 1. round trip of a single-env SA step (M = 20, N = 4) from Python: median and p99, against a raw
    ZeroMQ echo of a payload of the same size as the step response between the same pyzmq client
-   and a trivial C++ echo server (atcsim-echo);
+   and a trivial C++ echo server (atcsim-echo); with the server sleeping between requests (the
+   default) and busy-polling for the next one (--spin-us), and with the client sleeping in recv
+   or spinning;
 2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
    256 envs per request (synchronous, and with two half-batches in flight);
 3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run).
 
-Usage: .venv/bin/python bench/client_bench.py [--threads 2] [--seconds 2]
+Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
+                                             [--server-spin-us 200]
 """
 
 import argparse
@@ -30,48 +33,72 @@ def percentiles(samples_ns):
     return float(np.median(a)), float(np.percentile(a, 99))
 
 
-def round_trip_step(endpoint, iterations, spin_us=0.0):
-    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
-                            endpoint=endpoint, seed=1, spin_us=spin_us)
-    env.reset()
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, (64,) + env.action_space.shape).astype(np.float32)
-    samples = []
-    for k in range(iterations):
-        t0 = time.perf_counter_ns()
-        env.step(actions[k % 64])
-        samples.append(time.perf_counter_ns() - t0)
-    # The size of one step response, for the echo baseline.
-    request = env._pool.step_async(actions[0])
-    response = env._connection.recv_raw()
-    env._connection._outstanding.discard(request)
-    size = response.ByteSize()
-    env.close()
-    return samples[iterations // 10:], size
+class StepRoundTrip:
+    """Single-env SA steps against one server, timed one round trip at a time."""
+
+    def __init__(self, endpoint, spin_us):
+        self.env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
+                                     endpoint=endpoint, seed=1, spin_us=spin_us)
+        self.env.reset()
+        self.actions = np.random.default_rng(0).uniform(
+            -1, 1, (64,) + self.env.action_space.shape).astype(np.float32)
+        self.k = 0
+        # The size of one step response, for the echo payload.
+        request = self.env._pool.step_async(self.actions[0])
+        self.response_bytes = self.env._connection.recv_raw().ByteSize()
+        self.env._connection._outstanding.discard(request)
+
+    def run(self, count, samples):
+        for _ in range(count):
+            t0 = time.perf_counter_ns()
+            self.env.step(self.actions[self.k % 64])
+            samples.append(time.perf_counter_ns() - t0)
+            self.k += 1
+
+    def close(self):
+        self.env.close()
 
 
-def round_trip_echo(echo_endpoint, size, iterations, spin_us=0.0):
-    sock = zmq.Context.instance().socket(zmq.DEALER)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.connect(echo_endpoint)
-    payload = b"x" * size
-    samples = []
-    spin_ns = int(spin_us * 1000)
-    for _ in range(iterations):
-        t0 = time.perf_counter_ns()
-        sock.send(payload, copy=False)
-        reply = None
-        deadline = time.perf_counter_ns() + spin_ns
-        while spin_ns and reply is None and time.perf_counter_ns() < deadline:
-            try:
-                reply = sock.recv(zmq.NOBLOCK, copy=False)
-            except zmq.Again:
-                pass
-        if reply is None:
-            sock.recv(copy=False)
-        samples.append(time.perf_counter_ns() - t0)
-    sock.close()
-    return samples[iterations // 10:]
+class EchoRoundTrip:
+    """A payload to atcsim-echo and back, from the same pyzmq client."""
+
+    def __init__(self, endpoint, size, spin_us):
+        self.sock = zmq.Context.instance().socket(zmq.DEALER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        self.sock.connect(endpoint)
+        self.payload = b"x" * size
+        self.spin_ns = int(spin_us * 1000)
+
+    def run(self, count, samples):
+        sock, spin_ns = self.sock, self.spin_ns
+        for _ in range(count):
+            t0 = time.perf_counter_ns()
+            sock.send(self.payload, copy=False)
+            reply = None
+            deadline = time.perf_counter_ns() + spin_ns
+            while spin_ns and reply is None and time.perf_counter_ns() < deadline:
+                try:
+                    reply = sock.recv(zmq.NOBLOCK, copy=False)
+                except zmq.Again:
+                    pass
+            if reply is None:
+                sock.recv(copy=False)
+            samples.append(time.perf_counter_ns() - t0)
+
+    def close(self):
+        self.sock.close()
+
+
+def interleaved(runners, iterations, block=250):
+    """Round trips of every runner in alternating blocks, so a shared VM's drift over the run
+    reaches each alike; the first block of each is warm-up and dropped."""
+    samples = [[] for _ in runners]
+    for runner in runners:
+        runner.run(block, [])
+    for _ in range(max(1, iterations // block)):
+        for runner, out in zip(runners, samples):
+            runner.run(block, out)
+    return samples
 
 
 def throughput(endpoint, num_envs, seconds, pipelined):
@@ -116,29 +143,41 @@ def core_speed(seconds):
 def main():
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2, help="server worker threads")
+    parser.add_argument("--threads", type=int, default=1, help="server worker threads")
     parser.add_argument("--seconds", type=float, default=2.0, help="per throughput cell")
     parser.add_argument("--iterations", type=int, default=5000, help="round trips per figure")
+    parser.add_argument("--server-spin-us", type=int, default=200,
+                        help="--spin-us of the busy-polling server in the round-trip rows")
     args = parser.parse_args()
 
     echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*"],
                             stdout=subprocess.PIPE, text=True)
     echo_endpoint = echo.stdout.readline().split("endpoint=")[1].strip()
-    server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads,
-                         binary=str(BUILD / "atcsim-server"))
+    binary = str(BUILD / "atcsim-server")
+    server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads, binary=binary)
+    spinning = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads, binary=binary,
+                           extra_args=["--spin-us", str(args.server_spin_us)])
     try:
-        print(f"round trip, one SA env (M=20, N=4), {args.iterations} steps, tcp loopback:")
-        for spin in (0.0, 1000.0):
-            step, size = round_trip_step(server.endpoint, args.iterations, spin)
-            raw = round_trip_echo(echo_endpoint, size, args.iterations, spin)
-            step_med, step_p99 = percentiles(step)
+        print(f"round trip, one SA env (M=20, N=4), {args.iterations} steps, tcp loopback, "
+              f"server --threads {args.threads}:")
+        for client_spin in (0.0, 1000.0):
+            print(f" client {'sleeps in recv' if not client_spin else 'spins up to 1 ms'}:")
+            steps = [StepRoundTrip(server.endpoint, client_spin),
+                     StepRoundTrip(spinning.endpoint, client_spin)]
+            echo_rt = EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
+            try:
+                step_plain, step_spin, raw = interleaved(steps + [echo_rt], args.iterations)
+            finally:
+                for runner in steps + [echo_rt]:
+                    runner.close()
             raw_med, raw_p99 = percentiles(raw)
-            print(f" client {'sleeps in recv' if not spin else 'spins up to 1 ms'}:")
-            print(f"  atcsim step   median {step_med:7.1f} us   p99 {step_p99:7.1f} us")
-            print(f"  raw zmq echo  median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
-                  f"({size} B payload each way)")
-            print(f"  ratio         median {step_med / raw_med:5.2f}x      p99 "
-                  f"{step_p99 / raw_p99:5.2f}x   (target <= 1.3x)")
+            print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
+                  f"({steps[0].response_bytes} B payload each way)")
+            for label, samples in (("server sleeps", step_plain),
+                                   (f"server spins {args.server_spin_us} us", step_spin)):
+                med, p99 = percentiles(samples)
+                print(f"  {'step, ' + label:<26} median {med:7.1f} us   p99 {p99:7.1f} us   "
+                      f"ratio {med / raw_med:4.2f}x / {p99 / raw_p99:4.2f}x (target <= 1.3x)")
         core = core_speed(1.0)
         print(f"\nbatched throughput to Python, SA M=20 N=4, server --threads {args.threads} "
               "(agent-steps/s):")
@@ -151,6 +190,7 @@ def main():
             print(f"  {n:>5} {sync / 1e6:9.2f}M {piped / 1e6:9.2f}M {best / core:9.2f}x")
     finally:
         server.stop()
+        spinning.stop()
         echo.terminate()
 
 

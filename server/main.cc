@@ -31,6 +31,9 @@ int main(int argc, char** argv) {
   flags.Define("max-pools-per-client", "256", "cap on pools one client holds");
   flags.Define("max-request-bytes", "67108864", "larger requests get RESOURCE_EXHAUSTED");
   flags.Define("idle-timeout-s", "600", "pools unused this long are reclaimed");
+  flags.Define("spin-us", "0",
+               "busy-poll this long for the next request before sleeping (lower latency for "
+               "clients that reply fast, at the cost of CPU); 0 sleeps at once");
   std::string error;
   if (!flags.Parse(argc, argv, &error)) {
     std::cerr << "atcsim-server: " << error << "\n";
@@ -41,22 +44,23 @@ int main(int argc, char** argv) {
     return 0;
   }
   atcsim::ServiceOptions options;
-  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes;
+  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, spin_us;
   double idle;
   for (Status s :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
         flags.GetInt("max-total-envs", &max_total), flags.GetInt("max-aircraft", &max_aircraft),
         flags.GetInt("max-pools-per-client", &max_pools),
-        flags.GetInt("max-request-bytes", &max_bytes), flags.GetDouble("idle-timeout-s", &idle)}) {
+        flags.GetInt("max-request-bytes", &max_bytes), flags.GetDouble("idle-timeout-s", &idle),
+        flags.GetInt("spin-us", &spin_us)}) {
     if (!s.ok()) {
       std::cerr << "atcsim-server: " << s.message() << "\n";
       return 2;
     }
   }
   if (threads < 1 || threads > 1024 || max_envs < 1 || max_total < 1 || max_aircraft < 2 ||
-      max_pools < 1 || max_bytes < 1024 || !(idle > 0)) {
+      max_pools < 1 || max_bytes < 1024 || !(idle > 0) || spin_us < 0 || spin_us > 1000000) {
     std::cerr << "atcsim-server: --threads must be in [1, 1024], caps >= 1, --max-aircraft >= 2, "
-                 "--max-request-bytes >= 1024, --idle-timeout-s > 0\n";
+                 "--max-request-bytes >= 1024, --idle-timeout-s > 0, --spin-us in [0, 1000000]\n";
     return 2;
   }
   options.threads = static_cast<int>(threads);
@@ -83,7 +87,7 @@ int main(int argc, char** argv) {
   std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u\n", bound.c_str(),
               options.threads, atcsim::kProtocolVersion);
   std::fflush(stdout);
-  server.Run(g_stop);
+  server.Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
   std::printf("atcsim-server stopped\n");
   return 0;
 }

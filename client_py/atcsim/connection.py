@@ -12,6 +12,9 @@ from atcsim._proto import pb
 from atcsim.errors import AtcsimError, AtcsimTimeout
 
 PROTOCOL_VERSION = 1
+# Below this, pyzmq's zero-copy send costs more than the copy it saves (its tracking machinery:
+# 45 vs 19 us for a 10 KB step request here), so small requests are copied.
+_ZERO_COPY_BYTES = 1 << 16
 _BODIES = ("hello", "make", "reset", "step", "close", "stats")
 
 
@@ -42,9 +45,21 @@ class Connection:
             raise ValueError(f"unknown request kind {kind!r}; one of {_BODIES}")
         request = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=next(self._ids))
         getattr(request, kind).CopyFrom(message)
-        self._socket.send(request.SerializeToString(), copy=False)
+        payload = request.SerializeToString()
+        self._socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
         self._outstanding.add(request.request_id)
         return request.request_id
+
+    def send_request(self, request: "pb.Request") -> int:
+        """Sends a prepared ``pb.Request`` whose body is set, stamping the protocol version and a
+        fresh id; returns the id. Lets a caller keep one message per request kind and change only
+        what differs, instead of building and copying a message per step."""
+        request.protocol_version = PROTOCOL_VERSION
+        request.request_id = request_id = next(self._ids)
+        payload = request.SerializeToString()
+        self._socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
+        self._outstanding.add(request_id)
+        return request_id
 
     def send_raw(self, payload: bytes) -> None:
         """Sends raw bytes (for protocol tests)."""
@@ -86,7 +101,8 @@ class Connection:
         self._outstanding.discard(request_id)
         if response.status.code != pb.OK:
             raise AtcsimError(pb.StatusCode.Name(response.status.code), response.status.message)
-        return getattr(response, response.WhichOneof("body")) if response.WhichOneof("body") else None
+        body = response.WhichOneof("body")
+        return getattr(response, body) if body else None
 
     def call(self, kind: str, message):
         """Sends a request and waits for its response body."""

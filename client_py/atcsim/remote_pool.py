@@ -9,9 +9,11 @@ import numpy as np
 
 from atcsim._proto import pb
 from atcsim.connection import Connection
+from atcsim.errors import AtcsimTimeout
 from atcsim.spec import ConfigLike, EnvSpec, config_to_proto
 
 _DTYPES = {pb.FLOAT32: np.float32, pb.UINT8: np.uint8, pb.INT32: np.int32, pb.FLOAT64: np.float64}
+_F32 = np.dtype("<f4")
 
 
 def tensor_to_numpy(t: "pb.Tensor") -> np.ndarray:
@@ -53,6 +55,27 @@ class Batch:
     autoreset: np.ndarray     # [B] bool
     episodes: List[Dict[str, Any]]
     state: Optional[np.ndarray]  # [B, A, 4] (x, y, heading, present) when made with_state
+
+    @staticmethod
+    def decode(b: "pb.Batch", spec: EnvSpec, env_ids: Optional[np.ndarray] = None) -> "Batch":
+        """Decodes a batch whose env ids the caller already knows (those it asked for, in order)
+        with the shapes the spec fixes: no per-tensor dtype and shape lookups, the cost that
+        dominates small batches. ``from_proto`` is the general, self-describing decoder; a test
+        checks that the two agree."""
+        if env_ids is None:
+            env_ids = np.array(b.env_ids, dtype=np.int64)
+        shape = (len(env_ids), spec.num_agents)
+        return Batch(
+            env_ids=env_ids,
+            obs=np.frombuffer(b.obs.data, _F32).reshape(shape + (spec.obs_dim,)),
+            reward=np.frombuffer(b.reward.data, _F32).reshape(shape),
+            terminated=np.frombuffer(b.terminated.data, np.bool_).reshape(shape),
+            truncated=np.frombuffer(b.truncated.data, np.bool_).reshape(shape),
+            active=np.frombuffer(b.active.data, np.bool_).reshape(shape),
+            present=np.frombuffer(b.present.data, np.bool_).reshape(shape),
+            autoreset=np.frombuffer(b.autoreset.data, np.bool_),
+            episodes=[metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
+            state=tensor_to_numpy(b.state) if b.HasField("state") else None)
 
     @staticmethod
     def from_proto(b: "pb.Batch") -> "Batch":
@@ -97,32 +120,61 @@ class RemotePool:
         self.num_envs = num_envs
         self.spec = EnvSpec.from_proto(made.spec)
         self._closed = False
+        # The env ids each request in flight asked for, to decode its batch without reading
+        # them back.
+        self._all_ids = np.arange(num_envs, dtype=np.int64)
+        self._ids_in_flight: Dict[int, np.ndarray] = {}
 
     def reset_async(self, env_ids: Optional[Sequence[int]] = None,
                     seeds: Optional[Sequence[int]] = None, scenario_set: Optional[str] = None,
                     scenario_indices: Optional[Sequence[int]] = None) -> int:
         """Sends a reset; returns the request id for ``wait``."""
         request = pb.ResetRequest(pool_id=self.pool_id)
+        ids = self._all_ids
         if env_ids is not None:
             request.env_ids.extend(int(i) for i in env_ids)
+            ids = np.array(request.env_ids, dtype=np.int64)
         if seeds is not None:
             request.seeds.extend(int(s) for s in seeds)
         if scenario_set is not None:
             request.scenario_set = scenario_set
             request.scenario_indices.extend(int(i) for i in scenario_indices or ())
-        return self.connection.send("reset", request)
+        request_id = self.connection.send("reset", request)
+        self._ids_in_flight[request_id] = ids
+        return request_id
 
     def step_async(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> int:
         """Sends a step with actions [B, A, action_dim]; returns the request id for ``wait``."""
-        request = pb.StepRequest(pool_id=self.pool_id)
+        a = np.asarray(actions)
+        if a.dtype != _F32 or not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a, dtype=_F32)
+        # A fresh message filled in place: reusing one would keep every old actions blob in the
+        # message's arena (upb frees it only with the message).
+        request = pb.Request()
+        step = request.step
+        step.pool_id = self.pool_id
+        ids = self._all_ids
         if env_ids is not None:
-            request.env_ids.extend(int(i) for i in env_ids)
-        numpy_to_tensor(actions, request.actions)
-        return self.connection.send("step", request)
+            step.env_ids.extend([int(i) for i in env_ids])
+            ids = np.array(step.env_ids, dtype=np.int64)
+        tensor = step.actions
+        tensor.dtype = pb.FLOAT32
+        tensor.shape.extend(a.shape)
+        tensor.data = a.tobytes()
+        request_id = self.connection.send_request(request)
+        self._ids_in_flight[request_id] = ids
+        return request_id
 
     def wait(self, request_id: int) -> Batch:
         """Waits for a reset or step sent with the *_async calls."""
-        return Batch.from_proto(self.connection.recv(request_id))
+        try:
+            body = self.connection.recv(request_id)
+        except AtcsimTimeout:
+            raise  # still in flight: a later wait may get it
+        except Exception:
+            self._ids_in_flight.pop(request_id, None)
+            raise
+        return Batch.decode(body, self.spec, self._ids_in_flight.pop(request_id, None))
 
     def reset(self, **kwargs) -> Batch:
         """Resets envs and waits; see ``reset_async`` for the arguments."""

@@ -58,7 +58,7 @@ Status Server::Bind(const std::string& endpoint, std::string* bound) {
   return Status::Ok();
 }
 
-void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
+void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
   zmq::socket_t& router = sockets_->router;
   // A blocking receive with a timeout instead of zmq_poll: one wake-up less per request, which
   // is a measurable share of a loopback round trip (bench/client_bench.py).
@@ -69,7 +69,14 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
     frames.clear();
     try {
       zmq::message_t frame;
-      if (router.recv(frame, zmq::recv_flags::none)) {
+      bool received = false;
+      if (spin_us > 0) {
+        const double until = NowSeconds() + spin_us * 1e-6;
+        do {
+          received = router.recv(frame, zmq::recv_flags::dontwait).has_value();
+        } while (!received && NowSeconds() < until && !stop.load());
+      }
+      if (received || router.recv(frame, zmq::recv_flags::none)) {
         frames.push_back(std::move(frame));
         while (frames.back().more()) {
           zmq::message_t more;

@@ -176,3 +176,15 @@ def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(smal
     rogue.close(0)
     with Connection(small_server.endpoint) as good:
         assert good.call("hello", pb.HelloRequest()).protocol_version == 1
+
+
+@pytest.mark.parametrize("flag", [["--spin-us", "-1"], ["--spin-us", "lots"], ["--threads", "0"]])
+def test_bad_server_flags_exit_2_naming_the_flag(flag):
+    import subprocess
+
+    from conftest import SERVER_BIN
+
+    out = subprocess.run([SERVER_BIN, "--bind", "tcp://127.0.0.1:0", *flag],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2
+    assert flag[0] in out.stderr

@@ -104,3 +104,55 @@ def test_spinning_client_gets_the_same_results(server):
     assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
     a.close()
     b.close()
+
+
+def test_fast_decode_equals_the_self_describing_decoder(server):
+    """Batch.decode trusts the spec for shapes and the request for env ids; it must give what
+    the general decoder reads off the message, for full and partial batches, resets and steps,
+    episodes that end, and with state."""
+    from atcsim._proto import pb
+    from atcsim.remote_pool import Batch
+
+    env = atcsim.vector_env({"env": "PA", "num_aircraft": 5}, 4, endpoint=server.endpoint,
+                            seed=2, with_state=True)
+    pool, conn = env._pool, env._connection
+    rng = np.random.default_rng(4)
+    fields = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
+              "autoreset", "state")
+    checked, ended = 0, 0
+    requests = [pool.reset_async()]
+    for k in range(1500):
+        ids = None if k % 3 else sorted(rng.choice(4, size=2, replace=False).tolist())
+        count = 4 if ids is None else 2
+        actions = rng.uniform(-1, 1, (count, 5, 1)).astype(np.float32)
+        requests.append(pool.step_async(actions, ids))
+    for request_id in requests:
+        known_ids = pool._ids_in_flight[request_id]
+        body = conn.recv(request_id)
+        pool._ids_in_flight.pop(request_id)
+        fast, general = Batch.decode(body, pool.spec, known_ids), Batch.from_proto(body)
+        for name in fields:
+            a, b = getattr(fast, name), getattr(general, name)
+            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
+        assert fast.episodes == general.episodes
+        ended += len(fast.episodes)
+        checked += 1
+    assert checked == 1501 and ended > 0
+    env.close()
+
+
+def test_a_busy_polling_server_gives_the_same_results(server_factory):
+    plain, spinning = server_factory(), server_factory(extra_args=["--spin-us", "300"])
+    a = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 3, endpoint=plain.endpoint, seed=5)
+    b = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 3, endpoint=spinning.endpoint,
+                          seed=5)
+    oa, _ = a.reset()
+    ob, _ = b.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        actions = rng.uniform(-1, 1, a.action_space.shape).astype(np.float32)
+        oa, ra, ta, *_ = a.step(actions)
+        ob, rb, tb, *_ = b.step(actions)
+        assert np.array_equal(oa, ob) and np.array_equal(ra, rb) and np.array_equal(ta, tb)
+    a.close()
+    b.close()
