@@ -37,6 +37,7 @@ class Connection:
         self._rcvtimeo = -1
         self._ids = itertools.count(1)
         self._pending: Dict[int, pb.Response] = {}
+        self._frames: Dict[int, list] = {}  # out-of-band tensor frames of pending responses
         self._outstanding: set[int] = set()
 
     def send(self, kind: str, message) -> int:
@@ -88,21 +89,36 @@ class Connection:
             raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
         response = pb.Response()
         response.ParseFromString(frame.buffer)
+        if frame.more:
+            # Tensor frames of a tensor_frames pool's batch; the Tensors say which is which.
+            extra = []
+            while True:
+                part = self._socket.recv(copy=False)
+                extra.append(part)
+                if not part.more:
+                    break
+            self._frames[response.request_id] = extra
         return response
 
     def recv(self, request_id: int, timeout_s: float | None = None):
         """Waits for the response to ``request_id``; returns its body or raises AtcsimError."""
+        return self.recv_with_frames(request_id, timeout_s)[0]
+
+    def recv_with_frames(self, request_id: int, timeout_s: float | None = None):
+        """Like ``recv``, but returns ``(body, frames)``: the ``zmq.Frame``s after the response
+        frame, which Tensors with ``frame = k`` hold as ``frames[k - 1]`` (empty for most)."""
         if request_id not in self._outstanding:
             raise ValueError(f"request {request_id} is not in flight")
         while request_id not in self._pending:
             response = self.recv_raw(timeout_s)
             self._pending[response.request_id] = response
         response = self._pending.pop(request_id)
+        frames = self._frames.pop(request_id, ())
         self._outstanding.discard(request_id)
         if response.status.code != pb.OK:
             raise AtcsimError(pb.StatusCode.Name(response.status.code), response.status.message)
         body = response.WhichOneof("body")
-        return getattr(response, body) if body else None
+        return (getattr(response, body) if body else None), frames
 
     def call(self, kind: str, message):
         """Sends a request and waits for its response body."""

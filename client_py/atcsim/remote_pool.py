@@ -16,9 +16,16 @@ _DTYPES = {pb.FLOAT32: np.float32, pb.UINT8: np.uint8, pb.INT32: np.int32, pb.FL
 _F32 = np.dtype("<f4")
 
 
-def tensor_to_numpy(t: "pb.Tensor") -> np.ndarray:
-    """Decodes a tensor without copying (the array is read-only and views the message bytes)."""
-    return np.frombuffer(t.data, dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
+def tensor_bytes(t: "pb.Tensor", frames: Sequence = ()):
+    """A tensor's bytes: inline, or the out-of-band frame it names (tensor_frames pools), read-only
+    either way so arrays behave the same whatever the batch size."""
+    return frames[t.frame - 1].buffer.toreadonly() if t.frame else t.data
+
+
+def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = ()) -> np.ndarray:
+    """Decodes a tensor without copying (the array is read-only and views the message bytes, or
+    the ZeroMQ frame's, which it keeps alive)."""
+    return np.frombuffer(tensor_bytes(t, frames), dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
 
 
 def numpy_to_tensor(a: np.ndarray, out: "pb.Tensor") -> None:
@@ -57,7 +64,8 @@ class Batch:
     state: Optional[np.ndarray]  # [B, A, 4] (x, y, heading, present) when made with_state
 
     @staticmethod
-    def decode(b: "pb.Batch", spec: EnvSpec, env_ids: Optional[np.ndarray] = None) -> "Batch":
+    def decode(b: "pb.Batch", spec: EnvSpec, env_ids: Optional[np.ndarray] = None,
+               frames: Sequence = ()) -> "Batch":
         """Decodes a batch whose env ids the caller already knows (those it asked for, in order)
         with the shapes the spec fixes: no per-tensor dtype and shape lookups, the cost that
         dominates small batches. ``from_proto`` is the general, self-describing decoder; a test
@@ -65,29 +73,31 @@ class Batch:
         if env_ids is None:
             env_ids = np.array(b.env_ids, dtype=np.int64)
         shape = (len(env_ids), spec.num_agents)
+        blob = (lambda t: t.data) if not frames else (lambda t: tensor_bytes(t, frames))
         return Batch(
             env_ids=env_ids,
-            obs=np.frombuffer(b.obs.data, _F32).reshape(shape + (spec.obs_dim,)),
-            reward=np.frombuffer(b.reward.data, _F32).reshape(shape),
-            terminated=np.frombuffer(b.terminated.data, np.bool_).reshape(shape),
-            truncated=np.frombuffer(b.truncated.data, np.bool_).reshape(shape),
-            active=np.frombuffer(b.active.data, np.bool_).reshape(shape),
-            present=np.frombuffer(b.present.data, np.bool_).reshape(shape),
-            autoreset=np.frombuffer(b.autoreset.data, np.bool_),
+            obs=np.frombuffer(blob(b.obs), _F32).reshape(shape + (spec.obs_dim,)),
+            reward=np.frombuffer(blob(b.reward), _F32).reshape(shape),
+            terminated=np.frombuffer(blob(b.terminated), np.bool_).reshape(shape),
+            truncated=np.frombuffer(blob(b.truncated), np.bool_).reshape(shape),
+            active=np.frombuffer(blob(b.active), np.bool_).reshape(shape),
+            present=np.frombuffer(blob(b.present), np.bool_).reshape(shape),
+            autoreset=np.frombuffer(blob(b.autoreset), np.bool_),
             episodes=[metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
-            state=tensor_to_numpy(b.state) if b.HasField("state") else None)
+            state=tensor_to_numpy(b.state, frames) if b.HasField("state") else None)
 
     @staticmethod
-    def from_proto(b: "pb.Batch") -> "Batch":
+    def from_proto(b: "pb.Batch", frames: Sequence = ()) -> "Batch":
         return Batch(
-            env_ids=np.array(b.env_ids, dtype=np.int64), obs=tensor_to_numpy(b.obs),
-            reward=tensor_to_numpy(b.reward), terminated=tensor_to_numpy(b.terminated).view(bool),
-            truncated=tensor_to_numpy(b.truncated).view(bool),
-            active=tensor_to_numpy(b.active).view(bool),
-            present=tensor_to_numpy(b.present).view(bool),
-            autoreset=tensor_to_numpy(b.autoreset).view(bool),
+            env_ids=np.array(b.env_ids, dtype=np.int64), obs=tensor_to_numpy(b.obs, frames),
+            reward=tensor_to_numpy(b.reward, frames),
+            terminated=tensor_to_numpy(b.terminated, frames).view(bool),
+            truncated=tensor_to_numpy(b.truncated, frames).view(bool),
+            active=tensor_to_numpy(b.active, frames).view(bool),
+            present=tensor_to_numpy(b.present, frames).view(bool),
+            autoreset=tensor_to_numpy(b.autoreset, frames).view(bool),
             episodes=[metrics_to_dict(m) for m in b.episodes],
-            state=tensor_to_numpy(b.state) if b.HasField("state") else None)
+            state=tensor_to_numpy(b.state, frames) if b.HasField("state") else None)
 
 
 def close_quietly(pool: Optional["RemotePool"], connection, server) -> None:
@@ -109,10 +119,13 @@ class RemotePool:
 
     def __init__(self, connection: Connection, config: ConfigLike, num_envs: int,
                  seeds: Optional[Sequence[int]] = None, base_seed: int = 0,
-                 with_state: bool = False):
+                 with_state: bool = False, tensor_frames: bool = True):
+        """``tensor_frames``: large batch tensors travel as ZeroMQ frames of their own, which the
+        arrays view in place (no copy out of the message)."""
         self.connection = connection
         request = pb.MakeRequest(config=config_to_proto(config), num_envs=num_envs,
-                                 base_seed=base_seed, with_state=with_state)
+                                 base_seed=base_seed, with_state=with_state,
+                                 tensor_frames=tensor_frames)
         if seeds is not None:
             request.seeds.extend(int(s) for s in seeds)
         made = connection.call("make", request)
@@ -168,13 +181,13 @@ class RemotePool:
     def wait(self, request_id: int) -> Batch:
         """Waits for a reset or step sent with the *_async calls."""
         try:
-            body = self.connection.recv(request_id)
+            body, frames = self.connection.recv_with_frames(request_id)
         except AtcsimTimeout:
             raise  # still in flight: a later wait may get it
         except Exception:
             self._ids_in_flight.pop(request_id, None)
             raise
-        return Batch.decode(body, self.spec, self._ids_in_flight.pop(request_id, None))
+        return Batch.decode(body, self.spec, self._ids_in_flight.pop(request_id, None), frames)
 
     def reset(self, **kwargs) -> Batch:
         """Resets envs and waits; see ``reset_async`` for the arguments."""

@@ -10,11 +10,17 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
 
 template <typename T>
 void FillTensor(v1::DType dtype, const std::vector<int64_t>& shape, const std::vector<T>& data,
-                v1::Tensor* out) {
+                v1::Tensor* out, std::vector<TensorFrame>* frames) {
   out->set_dtype(dtype);
   out->clear_shape();
   for (int64_t d : shape) out->add_shape(d);
-  out->set_data(data.data(), data.size() * sizeof(T));
+  const size_t bytes = data.size() * sizeof(T);
+  if (frames != nullptr && bytes >= kTensorFrameMinBytes) {
+    frames->push_back({data.data(), bytes});
+    out->set_frame(static_cast<uint32_t>(frames->size()));
+    return;
+  }
+  out->set_data(data.data(), bytes);
 }
 
 void MetricsToProto(const FinishedEpisode& e, v1::EpisodeMetrics* out) {
@@ -75,17 +81,20 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
   }
 }
 
-void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out) {
+void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
+                  std::vector<TensorFrame>* frames) {
   const int64_t b = static_cast<int64_t>(in.env_ids.size()), a = spec.num_agents;
   for (uint32_t id : in.env_ids) out->add_env_ids(id);
-  FillTensor(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, out->mutable_obs());
-  FillTensor(v1::FLOAT32, {b, a}, in.reward, out->mutable_reward());
-  FillTensor(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated());
-  FillTensor(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated());
-  FillTensor(v1::UINT8, {b, a}, in.active, out->mutable_active());
-  FillTensor(v1::UINT8, {b, a}, in.present, out->mutable_present());
-  FillTensor(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset());
-  if (!in.state.empty()) FillTensor(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state());
+  FillTensor(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, out->mutable_obs(), frames);
+  FillTensor(v1::FLOAT32, {b, a}, in.reward, out->mutable_reward(), frames);
+  FillTensor(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated(), frames);
+  FillTensor(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated(), frames);
+  FillTensor(v1::UINT8, {b, a}, in.active, out->mutable_active(), frames);
+  FillTensor(v1::UINT8, {b, a}, in.present, out->mutable_present(), frames);
+  FillTensor(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset(), frames);
+  if (!in.state.empty()) {
+    FillTensor(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state(), frames);
+  }
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
 }
 

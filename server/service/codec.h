@@ -17,8 +17,21 @@ Status EnvConfigFromProto(const v1::EnvConfig& in, EnvConfig* out);
 // Fills a wire spec from a spec and the config it came from.
 void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* out);
 
-// Fills a wire batch from a pool result.
-void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out);
+// A tensor's bytes sent as a ZeroMQ frame of their own after the Response frame; they point into
+// the pool result, which outlives the reply's send.
+struct TensorFrame {
+  const void* data;
+  size_t size;
+};
+
+// Tensors at least this large go out of band when the pool asked for tensor frames.
+inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
+
+// Fills a wire batch from a pool result. With `frames` non-null, tensors of at least
+// kTensorFrameMinBytes are left out of the message: appended to *frames, their Tensor.frame set
+// to their 1-based position there.
+void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
+                  std::vector<TensorFrame>* frames = nullptr);
 
 // Checks an actions tensor (FLOAT32, shape [envs, agents, action_dim], matching byte count) and
 // copies it out; the error names what was wrong.

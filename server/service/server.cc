@@ -113,8 +113,16 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now);
     }
     try {
-      router.send(zmq::buffer(identity), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
-      router.send(zmq::buffer(*reply), zmq::send_flags::dontwait);
+      // The frames point into the pool's result, which the next Handle may overwrite: each is
+      // copied into its message here, before anything else runs.
+      const std::vector<TensorFrame>& extra = service_.reply_frames();
+      const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
+      router.send(zmq::buffer(identity), more);
+      router.send(zmq::buffer(*reply), extra.empty() ? zmq::send_flags::dontwait : more);
+      for (size_t k = 0; k < extra.size(); ++k) {
+        router.send(zmq::const_buffer(extra[k].data, extra[k].size),
+                    k + 1 < extra.size() ? more : zmq::send_flags::dontwait);
+      }
     } catch (const zmq::error_t& e) {
       std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),
                    e.what());

@@ -11,6 +11,7 @@ Service::Service(const ServiceOptions& options)
 
 const std::string& Service::ErrorResponse(uint64_t request_id, const Status& status) {
   ++errors_;
+  reply_frames_.clear();
   response_.Clear();
   response_.set_request_id(request_id);
   StatusToProto(status, response_.mutable_status());
@@ -41,6 +42,7 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
                "protocol_version=" + std::to_string(request.protocol_version()) +
                    ": this server speaks version " + std::to_string(kProtocolVersion)));
   }
+  reply_frames_.clear();
   response_.Clear();
   response_.set_request_id(request.request_id());
   Status status = Dispatch(client, request, now_s, &response_);
@@ -101,6 +103,7 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   PoolEntry& entry = pools_[id];
   entry.owner = client;
   entry.pool = std::move(pool);
+  entry.tensor_frames = req.tensor_frames();
   entry.last_used_s = now_s;
   return Status::Ok();
 }
@@ -112,7 +115,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       v1::HelloResponse* out = response->mutable_hello();
       out->set_protocol_version(kProtocolVersion);
       out->set_server_version(kServerVersion);
-      for (const char* c : {"autoreset", "scenario_sets", "state", "params"}) {
+      for (const char* c : {"autoreset", "scenario_sets", "state", "params", "tensor_frames"}) {
         out->add_capabilities(c);
       }
       for (const std::string& name : EnvNames()) out->add_env_names(name);
@@ -139,7 +142,8 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
       ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
-      BatchToProto(entry->result, entry->pool->spec(), response->mutable_reset());
+      BatchToProto(entry->result, entry->pool->spec(), response->mutable_reset(),
+                   entry->tensor_frames ? &reply_frames_ : nullptr);
       return Status::Ok();
     }
     case v1::Request::kStep: {
@@ -155,7 +159,8 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
           entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
       env_steps_ += envs;
       for (uint8_t a : entry->result.active) agent_steps_ += a;
-      BatchToProto(entry->result, entry->pool->spec(), response->mutable_step());
+      BatchToProto(entry->result, entry->pool->spec(), response->mutable_step(),
+                   entry->tensor_frames ? &reply_frames_ : nullptr);
       return Status::Ok();
     }
     case v1::Request::kClose: {

@@ -7,10 +7,12 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "atcsim/v1/atcsim.pb.h"
 #include "server/pool/pool.h"
 #include "server/pool/thread_pool.h"
+#include "server/service/codec.h"
 
 namespace atcsim {
 
@@ -46,6 +48,10 @@ class Service {
   // until the next call.
   const std::string& ErrorResponse(uint64_t request_id, const Status& status);
 
+  // The out-of-band tensor frames of the last reply, in order (empty unless it was a batch of a
+  // tensor_frames pool); valid until the next call.
+  const std::vector<TensorFrame>& reply_frames() const { return reply_frames_; }
+
   // Closes pools not used for longer than the idle timeout; returns how many.
   int ReclaimIdle(double now_s);
 
@@ -59,7 +65,8 @@ class Service {
     std::string owner;
     std::unique_ptr<Pool> pool;
     double last_used_s = 0;
-    BatchResult result;  // reused output buffers
+    BatchResult result;          // reused output buffers
+    bool tensor_frames = false;  // big tensors of its batches go out of band
   };
 
   Status Dispatch(const std::string& client, const v1::Request& request, double now_s,
@@ -83,6 +90,7 @@ class Service {
   v1::Request request_;
   v1::Response response_;
   std::string serialized_;
+  std::vector<TensorFrame> reply_frames_;
 };
 
 }  // namespace atcsim

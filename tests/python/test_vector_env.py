@@ -106,39 +106,66 @@ def test_spinning_client_gets_the_same_results(server):
     b.close()
 
 
-def test_fast_decode_equals_the_self_describing_decoder(server):
+@pytest.mark.parametrize("aircraft,envs,framed", [(5, 4, False), (20, 16, True)])
+def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, framed):
     """Batch.decode trusts the spec for shapes and the request for env ids; it must give what
     the general decoder reads off the message, for full and partial batches, resets and steps,
-    episodes that end, and with state."""
-    from atcsim._proto import pb
+    episodes that end, with state, and with big tensors in frames of their own."""
     from atcsim.remote_pool import Batch
 
-    env = atcsim.vector_env({"env": "PA", "num_aircraft": 5}, 4, endpoint=server.endpoint,
-                            seed=2, with_state=True)
+    env = atcsim.vector_env({"env": "PA", "num_aircraft": aircraft}, envs,
+                            endpoint=server.endpoint, seed=2, with_state=True)
     pool, conn = env._pool, env._connection
     rng = np.random.default_rng(4)
     fields = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
               "autoreset", "state")
-    checked, ended = 0, 0
+    checked, ended, with_frames = 0, 0, 0
     requests = [pool.reset_async()]
-    for k in range(1500):
-        ids = None if k % 3 else sorted(rng.choice(4, size=2, replace=False).tolist())
-        count = 4 if ids is None else 2
-        actions = rng.uniform(-1, 1, (count, 5, 1)).astype(np.float32)
+    for k in range(1500 if aircraft < 10 else 300):
+        ids = None if k % 3 else sorted(rng.choice(envs, size=envs // 2, replace=False).tolist())
+        count = envs if ids is None else envs // 2
+        actions = rng.uniform(-1, 1, (count, aircraft, 1)).astype(np.float32)
         requests.append(pool.step_async(actions, ids))
     for request_id in requests:
-        known_ids = pool._ids_in_flight[request_id]
-        body = conn.recv(request_id)
-        pool._ids_in_flight.pop(request_id)
-        fast, general = Batch.decode(body, pool.spec, known_ids), Batch.from_proto(body)
+        known_ids = pool._ids_in_flight.pop(request_id)
+        body, frames = conn.recv_with_frames(request_id)
+        with_frames += len(frames) > 0
+        fast = Batch.decode(body, pool.spec, known_ids, frames)
+        general = Batch.from_proto(body, frames)
         for name in fields:
             a, b = getattr(fast, name), getattr(general, name)
             assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
         assert fast.episodes == general.episodes
         ended += len(fast.episodes)
         checked += 1
-    assert checked == 1501 and ended > 0
+    assert checked == len(requests) and (ended > 0 or aircraft >= 10)
+    # Full batches of the big pool carry obs (and state) out of band; the small pool never does.
+    assert (with_frames > 0) == framed
     env.close()
+
+
+def test_tensor_frames_and_inline_tensors_give_the_same_batches(server):
+    """A pool made without tensor_frames (what a client that reads single-frame replies gets)
+    sees the same numbers as one with them."""
+    from atcsim.connection import Connection
+    from atcsim.remote_pool import RemotePool
+
+    config = {"env": "SA", "num_aircraft": 20}
+    conn = Connection(server.endpoint, timeout_s=30)
+    framed = RemotePool(conn, config, 16, base_seed=7, tensor_frames=True)
+    inline = RemotePool(conn, config, 16, base_seed=7, tensor_frames=False)
+    a, b = framed.reset(), inline.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        actions = rng.uniform(-1, 1, (16, 20, 2)).astype(np.float32)
+        a, b = framed.step(actions), inline.step(actions)
+        assert np.array_equal(a.obs, b.obs) and np.array_equal(a.reward, b.reward)
+        assert np.array_equal(a.terminated, b.terminated) and np.array_equal(a.active, b.active)
+    # A read-only view of the frame, like the arrays that view the message bytes.
+    assert not a.obs.flags.writeable and not a.obs.flags.owndata
+    framed.close()
+    inline.close()
+    conn.close()
 
 
 def test_a_busy_polling_server_gives_the_same_results(server_factory):

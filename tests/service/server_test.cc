@@ -2,6 +2,7 @@
 
 #include <catch2/catch.hpp>
 #include <thread>
+#include <vector>
 #include <zmq.hpp>
 
 #include "tests/service/service_test_util.h"
@@ -67,6 +68,26 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
     v1::Response resp;
     REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
     CHECK(resp.status().code() == v1::PROTOCOL);
+  }
+  SECTION("a tensor_frames pool's batch arrives as a multipart message") {
+    v1::Request make = MakeRequest("SA", 20, 16);
+    make.mutable_make()->set_tensor_frames(true);
+    v1::Response made = RoundTrip(dealer, make.SerializeAsString());
+    REQUIRE(made.status().code() == v1::OK);
+    v1::Request reset = NewRequest(4);
+    reset.mutable_reset()->set_pool_id(made.make().pool_id());
+    dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
+    std::vector<zmq::message_t> parts;
+    do {
+      parts.emplace_back();
+      REQUIRE(dealer.recv(parts.back()).has_value());
+    } while (parts.back().more());
+    REQUIRE(parts.size() == 2);
+    v1::Response resp;
+    REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
+    CHECK(resp.status().code() == v1::OK);
+    CHECK(resp.reset().obs().frame() == 1);
+    CHECK(parts[1].size() == size_t{16} * 20 * 36 * sizeof(float));
   }
   SECTION("pipelined requests come back with their ids") {
     for (uint64_t id = 10; id < 20; ++id) {

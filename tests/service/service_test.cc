@@ -64,6 +64,50 @@ TEST_CASE("Make, reset, step and close a pool") {
   CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
 }
 
+TEST_CASE("A tensor_frames pool sends big tensors out of band, byte for byte the inline ones") {
+  Service service(ServiceOptions{});
+  // 16 envs x 20 aircraft x 36 features x 4 B = 46 KB of observations: over the 32 KiB line.
+  v1::Request framed_make = MakeRequest("SA", 20, 16);
+  framed_make.mutable_make()->set_tensor_frames(true);
+  const uint64_t framed = Call(&service, framed_make).make().pool_id();
+  const uint64_t inline_pool = Call(&service, MakeRequest("SA", 20, 16)).make().pool_id();
+
+  v1::Request reset = NewRequest();
+  reset.mutable_reset()->set_pool_id(inline_pool);
+  v1::Response inline_reset = Call(&service, reset);
+  REQUIRE(inline_reset.status().code() == v1::OK);
+  CHECK(service.reply_frames().empty());
+  CHECK(inline_reset.reset().obs().frame() == 0);
+
+  reset.mutable_reset()->set_pool_id(framed);
+  v1::Response framed_reset = Call(&service, reset);
+  REQUIRE(framed_reset.status().code() == v1::OK);
+  REQUIRE(service.reply_frames().size() == 1);  // only the observations are that big
+  const v1::Tensor& obs = framed_reset.reset().obs();
+  CHECK(obs.frame() == 1);
+  CHECK(obs.data().empty());
+  CHECK(obs.shape(0) == 16);
+  const TensorFrame& frame = service.reply_frames()[0];
+  const std::string& want = inline_reset.reset().obs().data();
+  REQUIRE(frame.size == want.size());
+  CHECK(std::memcmp(frame.data, want.data(), want.size()) == 0);
+  CHECK(framed_reset.reset().reward().frame() == 0);  // small tensors stay inline
+  CHECK(framed_reset.reset().reward().data() == inline_reset.reset().reward().data());
+
+  // Errors and small replies carry no frames.
+  v1::Request bad = NewRequest();
+  bad.mutable_reset()->set_pool_id(999);
+  CHECK(Call(&service, bad).status().code() == v1::NOT_FOUND);
+  CHECK(service.reply_frames().empty());
+  v1::Request hello = NewRequest();
+  hello.mutable_hello();
+  v1::Response hi = Call(&service, hello);
+  CHECK(service.reply_frames().empty());
+  bool advertised = false;
+  for (const std::string& c : hi.hello().capabilities()) advertised |= c == "tensor_frames";
+  CHECK(advertised);
+}
+
 TEST_CASE("Bad requests get an error naming the problem and change nothing") {
   ServiceOptions options;
   options.max_envs_per_pool = 8;
