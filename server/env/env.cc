@@ -79,11 +79,16 @@ void Env::ExecuteTurn(int slot, float action, StepEvents* events) {
 }
 
 Status Env::Step(const float* actions, const StepBuffers& out) {
+  // The episode's state first: stepping a finished episode is the error, whatever the action.
+  if (started_ && !episode_over_) ATCSIM_RETURN_IF_ERROR(ValidateActions(actions));
+  return StepValidated(actions, out);
+}
+
+Status Env::StepValidated(const float* actions, const StepBuffers& out) {
   if (!started_) return Status(StatusCode::kFailedPrecondition, "step before reset");
   if (episode_over_) {
     return Status(StatusCode::kFailedPrecondition, "the episode has ended; reset first");
   }
-  ATCSIM_RETURN_IF_ERROR(ValidateActions(actions));
   const int m = spec_.num_agents;
   for (int i = 0; i < m; ++i) was_present_[i] = sim_.present(i) ? 1 : 0;
 

@@ -64,6 +64,9 @@ class Env {
   // Advances one step with the joint action. FAILED_PRECONDITION before Reset or after the
   // episode ended; INVALID_ARGUMENT for a bad action (and then nothing changes).
   Status Step(const float* actions, const StepBuffers& out);
+  // Step for a joint action that already passed ValidateActions (the pool checks a whole batch
+  // before stepping any of it): the same, without checking the action a second time.
+  Status StepValidated(const float* actions, const StepBuffers& out);
 
   // Whether the episode has ended (terminated or truncated).
   bool episode_over() const { return episode_over_; }

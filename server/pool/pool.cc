@@ -207,7 +207,7 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
         env.ResetToScenario(scenarios_[b], view);
         out->autoreset[b] = 1;
       } else {
-        env.Step(actions + b * per_env, view);  // validated above: cannot fail
+        env.StepValidated(actions + b * per_env, view);  // validated above: cannot fail
         finished[b] = env.episode_over();
       }
       WriteState(b, env, out);

@@ -152,7 +152,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
       entry->last_used_s = now_s;
       const size_t envs = req.env_ids_size() ? req.env_ids_size() : entry->pool->num_envs();
-      std::vector<float> actions;
+      std::vector<float>& actions = actions_;  // reused: no allocation per step
       ATCSIM_RETURN_IF_ERROR(DecodeActions(req.actions(), envs, entry->pool->spec(), &actions));
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
       ATCSIM_RETURN_IF_ERROR(

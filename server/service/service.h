@@ -91,6 +91,7 @@ class Service {
   v1::Response response_;
   std::string serialized_;
   std::vector<TensorFrame> reply_frames_;
+  std::vector<float> actions_;  // the step being decoded
 };
 
 }  // namespace atcsim
