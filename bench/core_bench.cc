@@ -1,8 +1,11 @@
 // atcsim-bench-core: single-thread agent-steps per second of every env, including observation
 // and reward work, for M in {10, 15, 20, 100, 1000} and N in {2, 4, 8, 12}; beside it, in the same
 // run, a naive all-pairs kinematics loop (move + count pairs) as the floor to compare against.
-// Usage: atcsim-bench-core [--seconds 0.3] [--envs SA,PA,...] [--aircraft 10,15,20,100,1000]
-//                          [--neighbours 2,4,8,12]
+// Every figure is the best of --repeats runs of --seconds each: on a shared machine other tenants
+// only ever slow a run down, so the best run is the least disturbed one.
+// Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
+//                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -110,12 +113,15 @@ std::vector<std::string> SplitList(const std::string& text) {
 
 int Main(int argc, char** argv) {
   double budget = 0.3;
+  int repeats = 3;
   std::vector<std::string> envs = EnvNames();
   std::vector<int> counts = {10, 15, 20, 100, 1000};
   std::vector<int> neighbours = {2, 4, 8, 12};
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seconds")) {
       budget = std::atof(argv[i + 1]);
+    } else if (!std::strcmp(argv[i], "--repeats")) {
+      repeats = std::max(1, std::atoi(argv[i + 1]));
     } else if (!std::strcmp(argv[i], "--envs")) {
       envs = SplitList(argv[i + 1]);
     } else if (!std::strcmp(argv[i], "--neighbours")) {
@@ -130,12 +136,17 @@ int Main(int argc, char** argv) {
       return 2;
     }
   }
-  std::printf("atcsim-bench-core: one thread, %.2f s per cell; agent-steps/s (millions)\n", budget);
+  std::printf(
+      "atcsim-bench-core: one thread, best of %d x %.2f s per cell; agent-steps/s "
+      "(millions)\n",
+      repeats, budget);
   std::printf("M > 20 use a sector of side 120*sqrt(M/20) NM (the density of M = 20).\n\n");
   std::printf("naive all-pairs kinematics floor (aircraft-steps/s, millions):\n");
   std::vector<double> naive;
   for (int m : counts) {
-    naive.push_back(NaiveAircraftStepsPerSecond(m, budget));
+    double best = 0;
+    for (int r = 0; r < repeats; ++r) best = std::max(best, NaiveAircraftStepsPerSecond(m, budget));
+    naive.push_back(best);
     std::printf("  M=%-5d %8.2f\n", m, naive.back() / 1e6);
   }
   std::printf("\n%-5s %-6s", "env", "M");
@@ -145,7 +156,10 @@ int Main(int argc, char** argv) {
     for (size_t mi = 0; mi < counts.size(); ++mi) {
       std::printf("%-5s %-6d", name.c_str(), counts[mi]);
       for (int n : neighbours) {
-        const double rate = EnvAgentStepsPerSecond(name, counts[mi], n, budget);
+        double rate = 0;
+        for (int r = 0; r < repeats; ++r) {
+          rate = std::max(rate, EnvAgentStepsPerSecond(name, counts[mi], n, budget));
+        }
         std::printf(" %8.2f (%5.2fx)   ", rate / 1e6, rate / naive[mi]);
       }
       std::printf("\n");
