@@ -3,6 +3,9 @@
 FROM debian:12
 WORKDIR /src
 COPY . .
+# Portable by default, like the server image (see docker/server.Dockerfile).
+ARG ATCSIM_X86_LEVEL=none
+ENV ATCSIM_X86_LEVEL=${ATCSIM_X86_LEVEL}
 RUN bash scripts/setup.sh
 ENV PATH=/src/.venv/bin:$PATH
 ENTRYPOINT ["python", "-m"]

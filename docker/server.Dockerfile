@@ -3,6 +3,10 @@
 # The build stage runs the project's own tested setup script; the runtime stage keeps only the
 # binary and the shared libraries it links.
 FROM debian:12 AS build
+# The image may run on another host than the one that builds it: the x86-64 baseline by default
+# (the bits are the same at every level). --build-arg ATCSIM_X86_LEVEL=auto builds for AVX2.
+ARG ATCSIM_X86_LEVEL=none
+ENV ATCSIM_X86_LEVEL=${ATCSIM_X86_LEVEL}
 WORKDIR /src
 COPY . .
 RUN bash scripts/setup.sh --no-python \

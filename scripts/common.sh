@@ -57,7 +57,9 @@ build_cpp() {
   local build_type="${1:-Release}" dir="${2:-$BUILD_DIR}"
   shift $(($# < 2 ? $# : 2))
   log "building C++ ($build_type) in $dir${*:+: $*}"
-  cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" >/dev/null
+  # ATCSIM_X86_LEVEL: auto (AVX2 where this machine has it), none (portable), v2, v3, v4.
+  cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" \
+    -DATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" >/dev/null
   if [ "$#" -gt 0 ]; then
     cmake --build "$dir" -j "$(nproc)" --target "$@"
   else
