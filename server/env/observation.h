@@ -23,7 +23,8 @@ struct DriftCache {
 };
 
 // Builds per-agent observations into a caller-owned [num_aircraft, obs_dim] float buffer. Holds
-// only scratch space, so one builder serves one env and is not shared across threads.
+// scratch space and last step's neighbours (hints that change the speed, never the result), so
+// one builder serves one env and is not shared across threads.
 class ObservationBuilder {
  public:
   // Prepares scratch for the config's neighbour count.
