@@ -52,9 +52,10 @@ class Connection:
         return request.request_id
 
     def send_request(self, request: "pb.Request") -> int:
-        """Sends a prepared ``pb.Request`` whose body is set, stamping the protocol version and a
-        fresh id; returns the id. Lets a caller keep one message per request kind and change only
-        what differs, instead of building and copying a message per step."""
+        """Sends a ``pb.Request`` whose body the caller filled in place, stamping the protocol
+        version and a fresh id; returns the id. Saves ``send``'s copy of the body (the hot step
+        path); the message should be fresh each time, since upb frees old field values only with
+        the message."""
         request.protocol_version = PROTOCOL_VERSION
         request.request_id = request_id = next(self._ids)
         payload = request.SerializeToString()

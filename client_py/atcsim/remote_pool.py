@@ -28,14 +28,6 @@ def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = ()) -> np.ndarray:
     return np.frombuffer(tensor_bytes(t, frames), dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
 
 
-def numpy_to_tensor(a: np.ndarray, out: "pb.Tensor") -> None:
-    """Encodes a float32 array as little-endian bytes."""
-    a = np.ascontiguousarray(a, dtype="<f4")
-    out.dtype = pb.FLOAT32
-    out.shape[:] = a.shape
-    out.data = a.tobytes()
-
-
 def metrics_to_dict(m: "pb.EpisodeMetrics") -> Dict[str, Any]:
     """One finished episode's metrics as a plain dict."""
     return {
