@@ -44,12 +44,9 @@ class Connection:
         """Sends a request whose body is ``message`` (a ``pb.<Kind>Request``); returns its id."""
         if kind not in _BODIES:
             raise ValueError(f"unknown request kind {kind!r}; one of {_BODIES}")
-        request = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=next(self._ids))
+        request = pb.Request()
         getattr(request, kind).CopyFrom(message)
-        payload = request.SerializeToString()
-        self._socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
-        self._outstanding.add(request.request_id)
-        return request.request_id
+        return self.send_request(request)
 
     def send_request(self, request: "pb.Request") -> int:
         """Sends a ``pb.Request`` whose body the caller filled in place, stamping the protocol

@@ -52,7 +52,7 @@ ObservationBuilder::ObservationBuilder(const EnvConfig& config)
 
 void ObservationBuilder::ForgetNeighbours() { std::fill(hint_.begin(), hint_.end(), -1); }
 
-int ObservationBuilder::ScanNearest(int want) {
+void ObservationBuilder::ScanNearest() {
   const int n = config_.num_neighbours;
   const int p = static_cast<int>(keys_.size());
   const double* __restrict keys = keys_.data();
@@ -75,7 +75,6 @@ int ObservationBuilder::ScanNearest(int want) {
       worst = best_key[n - 1];
     }
   }
-  return want;
 }
 
 template <typename KeyOf>
@@ -110,7 +109,7 @@ int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of
     within += key <= bound;
   }
   const int64_t self_within = self_index >= 0 && keys[self_index] <= bound ? 1 : 0;
-  int count;
+  // Either way the selection finds `want` neighbours (hinted implies want == n).
   if (hinted && within == n + self_within) {
     // Order by (key, k); last step's order usually still holds, so this rarely moves anything.
     for (int a = 1; a < n; ++a) {
@@ -126,17 +125,16 @@ int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of
       best_key[pos] = key;
       best_index[pos] = index;
     }
-    count = n;
   } else {
     if (self_index >= 0) keys[self_index] = INFINITY;  // never selected
-    count = ScanNearest(want);
+    ScanNearest();
   }
-  if (count == n) {
+  if (want == n) {
     for (int r = 0; r < n; ++r) hint[r] = slot_[best_index[r]];
   } else {
     hint[0] = -1;
   }
-  return count;
+  return want;
 }
 
 void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,

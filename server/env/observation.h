@@ -48,9 +48,9 @@ class ObservationBuilder {
   // hint of slot `observer`.
   template <typename KeyOf>
   int SelectNearest(int observer, int self_index, KeyOf key_of);
-  // Insertion scan over keys_ (self already excluded): the fallback when the hint does not
-  // settle the selection. Returns `want`.
-  int ScanNearest(int want);
+  // Insertion scan over keys_ (self already excluded) into best_*: the fallback when the hint
+  // does not settle the selection.
+  void ScanNearest();
   // Writes slot i's own features and zero blocks, and queues its neighbour pairs at index `pairs`
   // onward for the batched feature pass; returns the new pair count.
   size_t QueueStandard(const Simulator& sim, const DriftCache& drift, int i, float* out,
