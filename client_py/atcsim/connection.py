@@ -6,6 +6,7 @@ import itertools
 import time
 from typing import Dict
 
+import numpy as np
 import zmq
 
 from atcsim._proto import pb
@@ -16,6 +17,51 @@ PROTOCOL_VERSION = 1
 # 45 vs 19 us for a 10 KB step request here), so small requests are copied.
 _ZERO_COPY_BYTES = 1 << 16
 _BODIES = ("hello", "make", "reset", "step", "close", "stats")
+
+
+def varint(value: int) -> bytes:
+    """Protobuf's base-128 varint of a non-negative int."""
+    if value < 0x80:
+        return bytes((value,))
+    out = bytearray()
+    while value >= 0x80:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+class StepEncoder:
+    """Serialises full-batch step requests of one pool by splicing: the bytes protobuf writes
+    for a ``Request`` are its protocol version, its id, then the step body, whose last field is
+    the actions blob; only the id and the blob change from step to step, so the rest is
+    serialised once, here, by protobuf itself. Saves the per-step message objects, which cost
+    more than the step itself on a small batch (bench/client_bench.py). A test checks the
+    bytes against ``SerializeToString``."""
+
+    def __init__(self, pool_id: int, shape: tuple):
+        self.shape = tuple(shape)
+        size = 4 * int(np.prod(self.shape))
+        templates = []
+        for fill in (b"\x00", b"\xff"):
+            request = pb.Request(protocol_version=PROTOCOL_VERSION)
+            request.step.pool_id = pool_id
+            request.step.actions.dtype = pb.FLOAT32
+            request.step.actions.shape.extend(self.shape)
+            request.step.actions.data = fill * size
+            templates.append(request.SerializeToString())
+        version = pb.Request(protocol_version=PROTOCOL_VERSION).SerializeToString()
+        head, tail = templates[0][:len(templates[0]) - size], templates[1][:len(templates[1]) - size]
+        # The splice is sound only if the blob comes last and the version first; a runtime that
+        # orders fields otherwise gets the message path (``usable`` False).
+        self.usable = (head == tail and templates[0].startswith(version) and
+                       templates[1].endswith(b"\xff" * size))
+        self._version = version + b"\x10"  # field 2 (request_id), varint
+        self._body = head[len(version):]
+
+    def encode(self, request_id: int, data: bytes) -> bytes:
+        """The serialised request with this id and actions blob."""
+        return b"".join((self._version, varint(request_id), self._body, data))
 
 
 class Connection:
@@ -36,8 +82,8 @@ class Connection:
         self._socket.connect(endpoint)
         self._rcvtimeo = -1
         self._ids = itertools.count(1)
-        self._pending: Dict[int, pb.Response] = {}
-        self._frames: Dict[int, list] = {}  # out-of-band tensor frames of pending responses
+        # Responses (with their frames) that arrived while another request was awaited.
+        self._pending: Dict[int, tuple] = {}
         self._outstanding: set[int] = set()
 
     def send(self, kind: str, message) -> int:
@@ -60,12 +106,26 @@ class Connection:
         self._outstanding.add(request_id)
         return request_id
 
+    def send_encoded(self, encoder: "StepEncoder", data: bytes) -> int:
+        """Sends the request ``encoder`` makes of ``data`` under a fresh id; returns the id. The
+        step hot path: no message objects at all."""
+        request_id = next(self._ids)
+        payload = encoder.encode(request_id, data)
+        self._socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
+        self._outstanding.add(request_id)
+        return request_id
+
     def send_raw(self, payload: bytes) -> None:
         """Sends raw bytes (for protocol tests)."""
         self._socket.send(payload)
 
     def recv_raw(self, timeout_s: float | None = None) -> pb.Response:
-        """Receives the next response, whatever its id."""
+        """Receives the next response, whatever its id (for protocol tests; tensor frames that
+        follow it are dropped)."""
+        return self._receive(timeout_s)[0]
+
+    def _receive(self, timeout_s: float | None):
+        """The next response and the frames after it (a list, or () for a single frame)."""
         timeout = self.timeout_s if timeout_s is None else timeout_s
         # A receive timeout on the socket rather than zmq_poll: one wake-up less per round trip.
         timeout_ms = max(1, int(timeout * 1000))
@@ -87,16 +147,14 @@ class Connection:
             raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
         response = pb.Response()
         response.ParseFromString(frame.buffer)
+        frames = ()
         if frame.more:
-            # Tensor frames of a tensor_frames pool's batch; the Tensors say which is which.
-            extra = []
-            while True:
-                part = self._socket.recv(copy=False)
-                extra.append(part)
-                if not part.more:
-                    break
-            self._frames[response.request_id] = extra
-        return response
+            # Tensor frames of a batch (tensor_frames and packed_tensors pools); the message
+            # arrives whole, so its other parts are already here.
+            frames = [self._socket.recv(copy=False)]
+            while frames[-1].more:
+                frames.append(self._socket.recv(copy=False))
+        return response, frames
 
     def recv(self, request_id: int, timeout_s: float | None = None):
         """Waits for the response to ``request_id``; returns its body or raises AtcsimError."""
@@ -105,15 +163,18 @@ class Connection:
     def recv_with_frames(self, request_id: int, timeout_s: float | None = None):
         """Like ``recv``, but returns ``(body, frames)``: the ``zmq.Frame``s after the response
         frame, which Tensors with ``frame = k`` hold as ``frames[k - 1]`` (empty for most)."""
-        if request_id not in self._outstanding:
-            raise ValueError(f"request {request_id} is not in flight")
-        while request_id not in self._pending:
-            response = self.recv_raw(timeout_s)
-            self._pending[response.request_id] = response
-        response = self._pending.pop(request_id)
-        frames = self._frames.pop(request_id, ())
+        arrived = self._pending.pop(request_id, None)
+        if arrived is None:
+            if request_id not in self._outstanding:
+                raise ValueError(f"request {request_id} is not in flight")
+            while True:
+                arrived = self._receive(timeout_s)
+                if arrived[0].request_id == request_id:
+                    break
+                self._pending[arrived[0].request_id] = arrived  # another request's; kept
+        response, frames = arrived
         self._outstanding.discard(request_id)
-        if response.status.code != pb.OK:
+        if response.status.code:  # OK is 0
             raise AtcsimError(pb.StatusCode.Name(response.status.code), response.status.message)
         body = response.WhichOneof("body")
         return (getattr(response, body) if body else None), frames

@@ -8,24 +8,51 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from atcsim._proto import pb
-from atcsim.connection import Connection
-from atcsim.errors import AtcsimTimeout
+from atcsim.connection import Connection, StepEncoder
+from atcsim.errors import AtcsimError, AtcsimTimeout
 from atcsim.spec import ConfigLike, EnvSpec, config_to_proto
 
+_LAYOUTS = ("packed", "frames", "inline")
 _DTYPES = {pb.FLOAT32: np.float32, pb.UINT8: np.uint8, pb.INT32: np.int32, pb.FLOAT64: np.float64}
 _F32 = np.dtype("<f4")
+_BOOL = np.dtype(np.bool_)
 
 
 def tensor_bytes(t: "pb.Tensor", frames: Sequence = ()):
-    """A tensor's bytes: inline, or the out-of-band frame it names (tensor_frames pools), read-only
-    either way so arrays behave the same whatever the batch size."""
-    return frames[t.frame - 1].buffer.toreadonly() if t.frame else t.data
+    """A tensor's bytes: inline, or where the out-of-band frame it names holds them
+    (tensor_frames and packed_tensors pools), read-only either way so arrays behave the same
+    whatever the batch size and layout."""
+    if not t.frame:
+        return t.data
+    size = int(np.prod(t.shape, dtype=np.int64)) * np.dtype(_DTYPES[t.dtype]).itemsize
+    return frames[t.frame - 1].buffer.toreadonly()[t.offset:t.offset + size]
 
 
 def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = ()) -> np.ndarray:
     """Decodes a tensor without copying (the array is read-only and views the message bytes, or
     the ZeroMQ frame's, which it keeps alive)."""
     return np.frombuffer(tensor_bytes(t, frames), dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
+
+
+class PackedLayout:
+    """Where each tensor of a packed batch of ``num_envs`` envs lies in its frame: the order and
+    16-byte alignment MakeRequest.packed_tensors fixes, with the spec's shapes."""
+
+    ALIGNMENT = 16
+
+    def __init__(self, spec: EnvSpec, num_envs: int, with_state: bool):
+        shape = (num_envs, spec.num_agents)
+        fields = [(_F32, shape + (spec.obs_dim,)), (_F32, shape)] + [(_BOOL, shape)] * 4
+        fields.append((_BOOL, (num_envs,)))
+        if with_state:
+            fields.append((np.dtype("<f8"), shape + (4,)))
+        self.fields = []  # (dtype, shape, offset)
+        end = 0
+        for dtype, field_shape in fields:
+            end = -(-end // self.ALIGNMENT) * self.ALIGNMENT
+            self.fields.append((dtype, field_shape, end))
+            end += dtype.itemsize * int(np.prod(field_shape, dtype=np.int64))
+        self.size = end  # the frame's length
 
 
 def metrics_to_dict(m: "pb.EpisodeMetrics") -> Dict[str, Any]:
@@ -79,7 +106,29 @@ class Batch:
             state=tensor_to_numpy(b.state, frames) if b.HasField("state") else None)
 
     @staticmethod
+    def decode_packed(b: "pb.Batch", layout: PackedLayout, env_ids: np.ndarray,
+                      frames: Sequence) -> "Batch":
+        """Decodes a packed_tensors batch: every array views the one frame at the place the
+        layout computes, without reading the Tensors (a test checks them against from_proto)."""
+        if len(frames) != 1 or len(frames[0]) != layout.size:
+            raise AtcsimError("PROTOCOL", f"a packed batch of {len(env_ids)} envs needs one "
+                              f"frame of {layout.size} bytes, got {[len(f) for f in frames]}")
+        buffer = frames[0].buffer.toreadonly()
+        arrays = [np.ndarray(shape, dtype, buffer, offset) for dtype, shape, offset in
+                  layout.fields]
+        if not (arrays[0].flags.aligned and arrays[-1].flags.aligned):  # float32, then float64
+            # ZeroMQ carves small frames out of its receive buffer at any address; a copy (bytes
+            # data is 16-byte aligned) is cheaper than misaligned float arrays downstream.
+            buffer = memoryview(bytes(buffer))
+            arrays = [np.ndarray(shape, dtype, buffer, offset) for dtype, shape, offset in
+                      layout.fields]
+        return Batch(env_ids, *arrays[:7],
+                     episodes=[metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
+                     state=arrays[7] if len(arrays) > 7 else None)
+
+    @staticmethod
     def from_proto(b: "pb.Batch", frames: Sequence = ()) -> "Batch":
+        """Decodes any batch from what its Tensors say (dtype, shape, frame, offset)."""
         return Batch(
             env_ids=np.array(b.env_ids, dtype=np.int64), obs=tensor_to_numpy(b.obs, frames),
             reward=tensor_to_numpy(b.reward, frames),
@@ -111,24 +160,33 @@ class RemotePool:
 
     def __init__(self, connection: Connection, config: ConfigLike, num_envs: int,
                  seeds: Optional[Sequence[int]] = None, base_seed: int = 0,
-                 with_state: bool = False, tensor_frames: bool = True):
-        """``tensor_frames``: large batch tensors travel as ZeroMQ frames of their own, which the
-        arrays view in place (no copy out of the message)."""
+                 with_state: bool = False, layout: str = "packed"):
+        """``layout``: how batch tensors travel. "packed" (the default): all in one ZeroMQ frame
+        after a small message, which the arrays view in place; "frames": tensors of 32 KiB or
+        more in frames of their own; "inline": all inside the message (single-frame replies)."""
+        if layout not in _LAYOUTS:
+            raise ValueError(f"layout={layout!r}: one of {_LAYOUTS}")
         self.connection = connection
         request = pb.MakeRequest(config=config_to_proto(config), num_envs=num_envs,
                                  base_seed=base_seed, with_state=with_state,
-                                 tensor_frames=tensor_frames)
+                                 tensor_frames=layout == "frames",
+                                 packed_tensors=layout == "packed")
         if seeds is not None:
             request.seeds.extend(int(s) for s in seeds)
         made = connection.call("make", request)
         self.pool_id = made.pool_id
         self.num_envs = num_envs
         self.spec = EnvSpec.from_proto(made.spec)
+        self.layout = layout
+        self.with_state = with_state
+        self._packed_layouts: Dict[int, PackedLayout] = {}  # by batch size
         self._closed = False
         # The env ids each request in flight asked for, to decode its batch without reading
         # them back.
         self._all_ids = np.arange(num_envs, dtype=np.int64)
         self._ids_in_flight: Dict[int, np.ndarray] = {}
+        self._step_encoder = StepEncoder(
+            self.pool_id, (num_envs, self.spec.num_agents, self.spec.action_dim))
 
     def reset_async(self, env_ids: Optional[Sequence[int]] = None,
                     seeds: Optional[Sequence[int]] = None, scenario_set: Optional[str] = None,
@@ -153,7 +211,12 @@ class RemotePool:
         a = np.asarray(actions)
         if a.dtype != _F32 or not a.flags.c_contiguous:
             a = np.ascontiguousarray(a, dtype=_F32)
-        # A fresh message filled in place: reusing one would keep every old actions blob in the
+        if env_ids is None and a.shape == self._step_encoder.shape and self._step_encoder.usable:
+            request_id = self.connection.send_encoded(self._step_encoder, a.tobytes())
+            self._ids_in_flight[request_id] = self._all_ids
+            return request_id
+        # Partial batches and wrong shapes (which the server names in its error) take the message
+        # path. A fresh message filled in place: reusing one would keep every old actions blob in the
         # message's arena (upb frees it only with the message).
         request = pb.Request()
         step = request.step
@@ -179,7 +242,20 @@ class RemotePool:
         except Exception:
             self._ids_in_flight.pop(request_id, None)
             raise
-        return Batch.decode(body, self.spec, self._ids_in_flight.pop(request_id, None), frames)
+        return self.decode(body, self._ids_in_flight.pop(request_id, None), frames)
+
+    def decode(self, body: "pb.Batch", env_ids: Optional[np.ndarray], frames: Sequence) -> Batch:
+        """Decodes a reset or step reply of this pool that asked for ``env_ids`` (None: read
+        them off the message) the fast way its layout allows."""
+        if self.layout == "packed":
+            if env_ids is None:
+                return Batch.from_proto(body, frames)
+            layout = self._packed_layouts.get(len(env_ids))
+            if layout is None:  # one per batch size seen, at most num_envs
+                layout = self._packed_layouts[len(env_ids)] = PackedLayout(
+                    self.spec, len(env_ids), self.with_state)
+            return Batch.decode_packed(body, layout, env_ids, frames)
+        return Batch.decode(body, self.spec, env_ids, frames)
 
     def reset(self, **kwargs) -> Batch:
         """Resets envs and waits; see ``reset_async`` for the arguments."""

@@ -98,7 +98,10 @@ class AtcsimVectorEnv:
 
     def step(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None):
         """Steps and waits: (obs, rewards, terminated, truncated, info)."""
-        return self.step_wait(self.step_async(actions, env_ids))
+        # Not through step_async/step_wait: a request sent and awaited here needs no handle.
+        batch = self._pool.step(actions, env_ids)
+        self.last_batch = batch
+        return batch.obs, batch.reward, batch.terminated, batch.truncated, self._info(batch)
 
     def close(self) -> None:
         close_quietly(getattr(self, "_pool", None), getattr(self, "_connection", None),

@@ -8,20 +8,43 @@ namespace {
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
               "tensor blobs are little-endian; a big-endian host needs byte swapping here");
 
-template <typename T>
-void FillTensor(v1::DType dtype, const std::vector<int64_t>& shape, const std::vector<T>& data,
-                v1::Tensor* out, std::vector<TensorFrame>* frames) {
-  out->set_dtype(dtype);
-  out->clear_shape();
-  for (int64_t d : shape) out->add_shape(d);
-  const size_t bytes = data.size() * sizeof(T);
-  if (frames != nullptr && bytes >= kTensorFrameMinBytes) {
-    frames->push_back({data.data(), bytes});
-    out->set_frame(static_cast<uint32_t>(frames->size()));
-    return;
+// Places tensors in a batch reply according to the pool's layout.
+class TensorPlacer {
+ public:
+  TensorPlacer(TensorLayout layout, std::vector<TensorFrame>* frames)
+      : layout_(layout), frames_(frames) {}
+
+  template <typename T>
+  void Fill(v1::DType dtype, const std::vector<int64_t>& shape, const std::vector<T>& data,
+            v1::Tensor* out) {
+    out->set_dtype(dtype);
+    out->clear_shape();
+    for (int64_t d : shape) out->add_shape(d);
+    const size_t bytes = data.size() * sizeof(T);
+    switch (layout_) {
+      case TensorLayout::kInline:
+        break;
+      case TensorLayout::kLargeFrames:
+        if (bytes < kTensorFrameMinBytes) break;
+        frames_->push_back({data.data(), bytes, static_cast<uint32_t>(frames_->size() + 1), 0});
+        out->set_frame(frames_->back().frame);
+        return;
+      case TensorLayout::kPacked:
+        packed_end_ = (packed_end_ + kPackedAlignment - 1) / kPackedAlignment * kPackedAlignment;
+        frames_->push_back({data.data(), bytes, 1, packed_end_});
+        packed_end_ += bytes;
+        out->set_frame(1);
+        out->set_offset(frames_->back().offset);
+        return;
+    }
+    out->set_data(data.data(), bytes);
   }
-  out->set_data(data.data(), bytes);
-}
+
+ private:
+  const TensorLayout layout_;
+  std::vector<TensorFrame>* const frames_;
+  size_t packed_end_ = 0;
+};
 
 void MetricsToProto(const FinishedEpisode& e, v1::EpisodeMetrics* out) {
   const EpisodeMetrics& m = e.metrics;
@@ -81,19 +104,21 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
   }
 }
 
-void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
+void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, TensorLayout layout,
                   std::vector<TensorFrame>* frames) {
   const int64_t b = static_cast<int64_t>(in.env_ids.size()), a = spec.num_agents;
   for (uint32_t id : in.env_ids) out->add_env_ids(id);
-  FillTensor(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, out->mutable_obs(), frames);
-  FillTensor(v1::FLOAT32, {b, a}, in.reward, out->mutable_reward(), frames);
-  FillTensor(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated(), frames);
-  FillTensor(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated(), frames);
-  FillTensor(v1::UINT8, {b, a}, in.active, out->mutable_active(), frames);
-  FillTensor(v1::UINT8, {b, a}, in.present, out->mutable_present(), frames);
-  FillTensor(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset(), frames);
+  // The order is the packed layout's contract (MakeRequest.packed_tensors).
+  TensorPlacer place(layout, frames);
+  place.Fill(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, out->mutable_obs());
+  place.Fill(v1::FLOAT32, {b, a}, in.reward, out->mutable_reward());
+  place.Fill(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated());
+  place.Fill(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated());
+  place.Fill(v1::UINT8, {b, a}, in.active, out->mutable_active());
+  place.Fill(v1::UINT8, {b, a}, in.present, out->mutable_present());
+  place.Fill(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset());
   if (!in.state.empty()) {
-    FillTensor(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state(), frames);
+    place.Fill(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state());
   }
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
 }

@@ -17,20 +17,34 @@ Status EnvConfigFromProto(const v1::EnvConfig& in, EnvConfig* out);
 // Fills a wire spec from a spec and the config it came from.
 void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* out);
 
-// A tensor's bytes sent as a ZeroMQ frame of their own after the Response frame; they point into
-// the pool result, which outlives the reply's send.
+// How a pool's batch tensors travel (MakeRequest.tensor_frames / packed_tensors).
+enum class TensorLayout {
+  kInline,       // every tensor inside the Response message
+  kLargeFrames,  // tensors of at least kTensorFrameMinBytes in frames of their own
+  kPacked,       // all tensors in one frame, each at a kPackedAlignment multiple
+};
+
+// Bytes that travel out of band: `size` bytes from `data`, `offset` bytes into the `frame`-th
+// ZeroMQ frame after the Response frame (1-based). They point into the pool result, which
+// outlives the reply's send. A frame ends where its last piece does; gaps between pieces are
+// zero bytes.
 struct TensorFrame {
   const void* data;
   size_t size;
+  uint32_t frame = 1;
+  size_t offset = 0;
 };
 
-// Tensors at least this large go out of band when the pool asked for tensor frames.
+// Tensors at least this large go out of band in a kLargeFrames pool.
 inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
+// Where each tensor of a kPacked batch starts: the next multiple of this many bytes.
+inline constexpr size_t kPackedAlignment = 16;
 
-// Fills a wire batch from a pool result. With `frames` non-null, tensors of at least
-// kTensorFrameMinBytes are left out of the message: appended to *frames, their Tensor.frame set
-// to their 1-based position there.
+// Fills a wire batch from a pool result. Tensors that `layout` sends out of band are left out
+// of the message (Tensor.frame and Tensor.offset say where they are) and appended to *frames,
+// in frame and offset order; `frames` may be null only for kInline.
 void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
+                  TensorLayout layout = TensorLayout::kInline,
                   std::vector<TensorFrame>* frames = nullptr);
 
 // Checks an actions tensor (FLOAT32, shape [envs, agents, action_dim], matching byte count) and

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <vector>
 #include <zmq.hpp>
 
@@ -113,15 +114,25 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now);
     }
     try {
-      // The frames point into the pool's result, which the next Handle may overwrite: each is
-      // copied into its message here, before anything else runs.
-      const std::vector<TensorFrame>& extra = service_.reply_frames();
+      // The pieces point into the pool's result, which the next Handle may overwrite: each is
+      // copied into its frame's message here, before anything else runs.
+      const std::vector<TensorFrame>& pieces = service_.reply_frames();
       const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
       router.send(zmq::buffer(identity), more);
-      router.send(zmq::buffer(*reply), extra.empty() ? zmq::send_flags::dontwait : more);
-      for (size_t k = 0; k < extra.size(); ++k) {
-        router.send(zmq::const_buffer(extra[k].data, extra[k].size),
-                    k + 1 < extra.size() ? more : zmq::send_flags::dontwait);
+      router.send(zmq::buffer(*reply), pieces.empty() ? zmq::send_flags::dontwait : more);
+      for (size_t first = 0; first < pieces.size();) {
+        size_t last = first;  // the pieces [first, last] make one frame
+        while (last + 1 < pieces.size() && pieces[last + 1].frame == pieces[first].frame) ++last;
+        zmq::message_t frame(pieces[last].offset + pieces[last].size);
+        char* out = static_cast<char*>(frame.data());
+        size_t end = 0;
+        for (size_t k = first; k <= last; ++k) {
+          std::memset(out + end, 0, pieces[k].offset - end);
+          std::memcpy(out + pieces[k].offset, pieces[k].data, pieces[k].size);
+          end = pieces[k].offset + pieces[k].size;
+        }
+        first = last + 1;
+        router.send(frame, first < pieces.size() ? more : zmq::send_flags::dontwait);
       }
     } catch (const zmq::error_t& e) {
       std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),

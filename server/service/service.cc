@@ -103,7 +103,9 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   PoolEntry& entry = pools_[id];
   entry.owner = client;
   entry.pool = std::move(pool);
-  entry.tensor_frames = req.tensor_frames();
+  entry.layout = req.packed_tensors()  ? TensorLayout::kPacked
+                 : req.tensor_frames() ? TensorLayout::kLargeFrames
+                                       : TensorLayout::kInline;
   entry.last_used_s = now_s;
   return Status::Ok();
 }
@@ -115,7 +117,8 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       v1::HelloResponse* out = response->mutable_hello();
       out->set_protocol_version(kProtocolVersion);
       out->set_server_version(kServerVersion);
-      for (const char* c : {"autoreset", "scenario_sets", "state", "params", "tensor_frames"}) {
+      for (const char* c :
+           {"autoreset", "scenario_sets", "state", "params", "tensor_frames", "packed_tensors"}) {
         out->add_capabilities(c);
       }
       for (const std::string& name : EnvNames()) out->add_env_names(name);
@@ -142,8 +145,8 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
       ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
-      BatchToProto(entry->result, entry->pool->spec(), response->mutable_reset(),
-                   entry->tensor_frames ? &reply_frames_ : nullptr);
+      BatchToProto(entry->result, entry->pool->spec(), response->mutable_reset(), entry->layout,
+                   &reply_frames_);
       return Status::Ok();
     }
     case v1::Request::kStep: {
@@ -159,8 +162,8 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
           entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
       env_steps_ += envs;
       for (uint8_t a : entry->result.active) agent_steps_ += a;
-      BatchToProto(entry->result, entry->pool->spec(), response->mutable_step(),
-                   entry->tensor_frames ? &reply_frames_ : nullptr);
+      BatchToProto(entry->result, entry->pool->spec(), response->mutable_step(), entry->layout,
+                   &reply_frames_);
       return Status::Ok();
     }
     case v1::Request::kClose: {

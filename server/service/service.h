@@ -48,8 +48,8 @@ class Service {
   // until the next call.
   const std::string& ErrorResponse(uint64_t request_id, const Status& status);
 
-  // The out-of-band tensor frames of the last reply, in order (empty unless it was a batch of a
-  // tensor_frames pool); valid until the next call.
+  // The out-of-band tensor bytes of the last reply, in frame and offset order (empty unless it
+  // was a batch of a tensor_frames or packed_tensors pool); valid until the next call.
   const std::vector<TensorFrame>& reply_frames() const { return reply_frames_; }
 
   // Closes pools not used for longer than the idle timeout; returns how many.
@@ -65,8 +65,8 @@ class Service {
     std::string owner;
     std::unique_ptr<Pool> pool;
     double last_used_s = 0;
-    BatchResult result;          // reused output buffers
-    bool tensor_frames = false;  // big tensors of its batches go out of band
+    BatchResult result;                           // reused output buffers
+    TensorLayout layout = TensorLayout::kInline;  // how its batches' tensors travel
   };
 
   Status Dispatch(const std::string& client, const v1::Request& request, double now_s,

@@ -106,16 +106,19 @@ def test_spinning_client_gets_the_same_results(server):
     b.close()
 
 
-@pytest.mark.parametrize("aircraft,envs,framed", [(5, 4, False), (20, 16, True)])
-def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, framed):
-    """Batch.decode trusts the spec for shapes and the request for env ids; it must give what
-    the general decoder reads off the message, for full and partial batches, resets and steps,
-    episodes that end, with state, and with big tensors in frames of their own."""
-    from atcsim.remote_pool import Batch
+@pytest.mark.parametrize("aircraft,envs,layout", [(5, 4, "inline"), (20, 16, "frames"),
+                                                   (5, 4, "packed"), (20, 16, "packed")])
+def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, layout):
+    """A pool's decode trusts the spec for shapes and the request for env ids (and, packed, the
+    layout for offsets); it must give what the general decoder reads off the message, for full
+    and partial batches, resets and steps, episodes that end, with state, with big tensors in
+    frames of their own and with every tensor packed in one frame."""
+    from atcsim.connection import Connection
+    from atcsim.remote_pool import Batch, RemotePool
 
-    env = atcsim.vector_env({"env": "PA", "num_aircraft": aircraft}, envs,
-                            endpoint=server.endpoint, seed=2, with_state=True)
-    pool, conn = env._pool, env._connection
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "PA", "num_aircraft": aircraft}, envs, base_seed=2,
+                      with_state=True, layout=layout)
     rng = np.random.default_rng(4)
     fields = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
               "autoreset", "state")
@@ -130,41 +133,85 @@ def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, 
         known_ids = pool._ids_in_flight.pop(request_id)
         body, frames = conn.recv_with_frames(request_id)
         with_frames += len(frames) > 0
-        fast = Batch.decode(body, pool.spec, known_ids, frames)
+        fast = pool.decode(body, known_ids, frames)
         general = Batch.from_proto(body, frames)
         for name in fields:
             a, b = getattr(fast, name), getattr(general, name)
             assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
+            assert a.flags.aligned and (name == "env_ids" or not a.flags.writeable), name
         assert fast.episodes == general.episodes
         ended += len(fast.episodes)
         checked += 1
     assert checked == len(requests) and (ended > 0 or aircraft >= 10)
-    # Full batches of the big pool carry obs (and state) out of band; the small pool never does.
-    assert (with_frames > 0) == framed
-    env.close()
+    # Packed batches always come with a frame; only the big framed pool's full batches have
+    # tensors over the 32 KiB line (its half batches do not); inline ones never do.
+    if layout == "packed":
+        assert with_frames == checked
+    elif layout == "frames":
+        assert 0 < with_frames < checked
+    else:
+        assert with_frames == 0
+    pool.close()
+    conn.close()
 
 
-def test_tensor_frames_and_inline_tensors_give_the_same_batches(server):
-    """A pool made without tensor_frames (what a client that reads single-frame replies gets)
-    sees the same numbers as one with them."""
+def test_every_layout_gives_the_same_batches(server):
+    """Pools made with each tensor layout (inline is what a client that reads single-frame
+    replies gets) see the same numbers."""
     from atcsim.connection import Connection
     from atcsim.remote_pool import RemotePool
 
     config = {"env": "SA", "num_aircraft": 20}
     conn = Connection(server.endpoint, timeout_s=30)
-    framed = RemotePool(conn, config, 16, base_seed=7, tensor_frames=True)
-    inline = RemotePool(conn, config, 16, base_seed=7, tensor_frames=False)
-    a, b = framed.reset(), inline.reset()
+    pools = [RemotePool(conn, config, 16, base_seed=7, layout=layout)
+             for layout in ("packed", "frames", "inline")]
+    batches = [pool.reset() for pool in pools]
     rng = np.random.default_rng(1)
-    for _ in range(30):
-        actions = rng.uniform(-1, 1, (16, 20, 2)).astype(np.float32)
-        a, b = framed.step(actions), inline.step(actions)
-        assert np.array_equal(a.obs, b.obs) and np.array_equal(a.reward, b.reward)
-        assert np.array_equal(a.terminated, b.terminated) and np.array_equal(a.active, b.active)
-    # A read-only view of the frame, like the arrays that view the message bytes.
-    assert not a.obs.flags.writeable and not a.obs.flags.owndata
-    framed.close()
-    inline.close()
+    fields = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset")
+    for k in range(30):
+        ids = None if k % 2 else [1, 4, 5, 11]
+        actions = rng.uniform(-1, 1, (16 if ids is None else 4, 20, 2)).astype(np.float32)
+        batches = [pool.step(actions, ids) for pool in pools]
+        for name in fields:
+            first = getattr(batches[0], name)
+            for other in batches[1:]:
+                assert np.array_equal(first, getattr(other, name)), name
+    # Read-only views of the frame, like the arrays that view the message bytes.
+    assert not batches[0].obs.flags.writeable and not batches[0].obs.flags.owndata
+    with pytest.raises(ValueError, match="layout='zipped'"):
+        RemotePool(conn, config, 1, layout="zipped")
+    for pool in pools:
+        pool.close()
+    conn.close()
+
+
+def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server):
+    """ZeroMQ may hand a small frame over at any address: the arrays still come out aligned and
+    equal. A frame of the wrong length is a protocol error, not garbage arrays."""
+    from atcsim.connection import Connection
+    from atcsim.errors import AtcsimError
+    from atcsim.remote_pool import RemotePool
+
+    class ShiftedFrame:  # the same bytes one byte off a 16-byte boundary
+        def __init__(self, frame, cut=0):
+            self.buffer = memoryview(b"x" + bytes(frame.buffer))[1:len(frame.buffer) + 1 - cut]
+
+        def __len__(self):
+            return len(self.buffer)
+
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 7}, 3, base_seed=1, with_state=True)
+    request_id = pool.reset_async()
+    ids = pool._ids_in_flight.pop(request_id)
+    body, frames = conn.recv_with_frames(request_id)
+    want = pool.decode(body, ids, frames)
+    got = pool.decode(body, ids, [ShiftedFrame(frames[0])])
+    for name in ("obs", "reward", "state", "active"):
+        assert getattr(got, name).flags.aligned and np.array_equal(getattr(got, name),
+                                                                   getattr(want, name)), name
+    with pytest.raises(AtcsimError, match="needs one frame of"):
+        pool.decode(body, ids, [ShiftedFrame(frames[0], cut=4)])
+    pool.close()
     conn.close()
 
 

@@ -64,6 +64,74 @@ TEST_CASE("Make, reset, step and close a pool") {
   CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
 }
 
+TEST_CASE("A packed_tensors pool sends every tensor in one frame, byte for byte the inline ones") {
+  Service service(ServiceOptions{});
+  v1::Request packed_make = MakeRequest("PA", 7, 3);
+  packed_make.mutable_make()->set_packed_tensors(true);
+  packed_make.mutable_make()->set_tensor_frames(true);  // packed wins
+  packed_make.mutable_make()->set_with_state(true);
+  v1::Request inline_make = MakeRequest("PA", 7, 3);
+  inline_make.mutable_make()->set_with_state(true);
+  const uint64_t packed = Call(&service, packed_make).make().pool_id();
+  const uint64_t inline_pool = Call(&service, inline_make).make().pool_id();
+
+  for (const bool reset : {true, false}) {
+    v1::Request r = NewRequest();
+    if (reset) {
+      r.mutable_reset()->set_pool_id(inline_pool);
+    } else {
+      r.mutable_step()->set_pool_id(inline_pool);
+      SetActions(r.mutable_step()->mutable_actions(), 3, 7, 1, 0.5f);
+    }
+    const v1::Response want = Call(&service, r);
+    REQUIRE(want.status().code() == v1::OK);
+    CHECK(service.reply_frames().empty());
+    if (reset) {
+      r.mutable_reset()->set_pool_id(packed);
+    } else {
+      r.mutable_step()->set_pool_id(packed);
+    }
+    const v1::Response got = Call(&service, r);
+    REQUIRE(got.status().code() == v1::OK);
+    const v1::Batch& w = reset ? want.reset() : want.step();
+    const v1::Batch& g = reset ? got.reset() : got.step();
+    const std::vector<TensorFrame> pieces = service.reply_frames();
+    const std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>> tensors = {
+        {&g.obs(), &w.obs()},
+        {&g.reward(), &w.reward()},
+        {&g.terminated(), &w.terminated()},
+        {&g.truncated(), &w.truncated()},
+        {&g.active(), &w.active()},
+        {&g.present(), &w.present()},
+        {&g.autoreset(), &w.autoreset()},
+        {&g.state(), &w.state()}};
+    REQUIRE(pieces.size() == tensors.size());
+    size_t end = 0;
+    for (size_t k = 0; k < pieces.size(); ++k) {
+      const v1::Tensor& t = *tensors[k].first;
+      const std::string& bytes = tensors[k].second->data();
+      CHECK(pieces[k].frame == 1);
+      CHECK(pieces[k].offset % kPackedAlignment == 0);
+      CHECK(pieces[k].offset >= end);
+      CHECK(pieces[k].offset < end + kPackedAlignment);  // packed: no more than alignment
+      end = pieces[k].offset + pieces[k].size;
+      CHECK(t.frame() == 1);
+      CHECK(t.offset() == pieces[k].offset);
+      CHECK(t.data().empty());
+      CHECK(t.dtype() == tensors[k].second->dtype());
+      REQUIRE(pieces[k].size == bytes.size());
+      CHECK(std::memcmp(pieces[k].data, bytes.data(), bytes.size()) == 0);
+    }
+  }
+  v1::Request hello = NewRequest();
+  hello.mutable_hello();
+  v1::Response hi = Call(&service, hello);
+  CHECK(service.reply_frames().empty());
+  bool advertised = false;
+  for (const std::string& c : hi.hello().capabilities()) advertised |= c == "packed_tensors";
+  CHECK(advertised);
+}
+
 TEST_CASE("A tensor_frames pool sends big tensors out of band, byte for byte the inline ones") {
   Service service(ServiceOptions{});
   // 16 envs x 20 aircraft x 36 features x 4 B = 46 KB of observations: over the 32 KiB line.
