@@ -36,9 +36,13 @@ def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = ()) -> np.ndarray:
 
 class PackedLayout:
     """Where each tensor of a packed batch of ``num_envs`` envs lies in its frame: the order and
-    16-byte alignment MakeRequest.packed_tensors fixes, with the spec's shapes."""
+    16-byte alignment MakeRequest.packed_tensors fixes, with the spec's shapes. ``dtype`` is
+    the whole frame as one numpy record whose fields are the tensors: one array over the frame
+    and a field lookup per tensor is the cheapest way numpy has to make the views."""
 
     ALIGNMENT = 16
+    NAMES = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset",
+             "state")
 
     def __init__(self, spec: EnvSpec, num_envs: int, with_state: bool):
         shape = (num_envs, spec.num_agents)
@@ -46,13 +50,16 @@ class PackedLayout:
         fields.append((_BOOL, (num_envs,)))
         if with_state:
             fields.append((np.dtype("<f8"), shape + (4,)))
-        self.fields = []  # (dtype, shape, offset)
-        end = 0
+        self.with_state = with_state
+        offsets, end = [], 0
         for dtype, field_shape in fields:
             end = -(-end // self.ALIGNMENT) * self.ALIGNMENT
-            self.fields.append((dtype, field_shape, end))
+            offsets.append(end)
             end += dtype.itemsize * int(np.prod(field_shape, dtype=np.int64))
+        self.offsets = offsets
         self.size = end  # the frame's length
+        self.dtype = np.dtype({"names": list(self.NAMES[:len(fields)]), "formats": fields,
+                               "offsets": offsets, "itemsize": end})
 
 
 def metrics_to_dict(m: "pb.EpisodeMetrics") -> Dict[str, Any]:
@@ -68,7 +75,7 @@ def metrics_to_dict(m: "pb.EpisodeMetrics") -> Dict[str, Any]:
     }
 
 
-@dataclass
+@dataclass(slots=True)
 class Batch:
     """Decoded results for B envs, in request order."""
     env_ids: np.ndarray       # [B]
@@ -113,18 +120,18 @@ class Batch:
         if len(frames) != 1 or len(frames[0]) != layout.size:
             raise AtcsimError("PROTOCOL", f"a packed batch of {len(env_ids)} envs needs one "
                               f"frame of {layout.size} bytes, got {[len(f) for f in frames]}")
-        buffer = frames[0].buffer.toreadonly()
-        arrays = [np.ndarray(shape, dtype, buffer, offset) for dtype, shape, offset in
-                  layout.fields]
-        if not (arrays[0].flags.aligned and arrays[-1].flags.aligned):  # float32, then float64
+        record = np.ndarray((), layout.dtype, frames[0].buffer.toreadonly())
+        obs = record["obs"]
+        state = record["state"] if layout.with_state else obs
+        if not (obs.flags.aligned and state.flags.aligned):
             # ZeroMQ carves small frames out of its receive buffer at any address; a copy (bytes
             # data is 16-byte aligned) is cheaper than misaligned float arrays downstream.
-            buffer = memoryview(bytes(buffer))
-            arrays = [np.ndarray(shape, dtype, buffer, offset) for dtype, shape, offset in
-                      layout.fields]
-        return Batch(env_ids, *arrays[:7],
-                     episodes=[metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
-                     state=arrays[7] if len(arrays) > 7 else None)
+            record = np.ndarray((), layout.dtype, bytes(frames[0].buffer))
+            obs = record["obs"]
+        return Batch(env_ids, obs, record["reward"], record["terminated"], record["truncated"],
+                     record["active"], record["present"], record["autoreset"],
+                     [metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
+                     record["state"] if layout.with_state else None)
 
     @staticmethod
     def from_proto(b: "pb.Batch", frames: Sequence = ()) -> "Batch":

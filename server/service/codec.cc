@@ -104,6 +104,17 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
   }
 }
 
+void ClearBatchKeepingBuffers(v1::Batch* batch) {
+  batch->clear_env_ids();
+  batch->mutable_episodes()->Clear();  // keeps the element objects for reuse
+  for (v1::Tensor* t : {batch->mutable_obs(), batch->mutable_reward(), batch->mutable_terminated(),
+                        batch->mutable_truncated(), batch->mutable_active(),
+                        batch->mutable_present(), batch->mutable_autoreset()}) {
+    t->Clear();  // keeps the shape's and the data's capacity
+  }
+  if (batch->has_state()) batch->mutable_state()->Clear();
+}
+
 void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, TensorLayout layout,
                   std::vector<TensorFrame>* frames) {
   const int64_t b = static_cast<int64_t>(in.env_ids.size()), a = spec.num_agents;
@@ -119,6 +130,8 @@ void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, Te
   place.Fill(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset());
   if (!in.state.empty()) {
     place.Fill(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state());
+  } else {
+    out->clear_state();
   }
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
 }

@@ -40,6 +40,10 @@ inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
 // Where each tensor of a kPacked batch starts: the next multiple of this many bytes.
 inline constexpr size_t kPackedAlignment = 16;
 
+// Empties a batch for BatchToProto to refill, keeping its tensors and their buffers (Clear()
+// would free and later reallocate every one: a fifth of a small step's time).
+void ClearBatchKeepingBuffers(v1::Batch* batch);
+
 // Fills a wire batch from a pool result. Tensors that `layout` sends out of band are left out
 // of the message (Tensor.frame and Tensor.offset say where they are) and appended to *frames,
 // in frame and offset order; `frames` may be null only for kInline.

@@ -9,9 +9,27 @@ namespace atcsim {
 Service::Service(const ServiceOptions& options)
     : options_(options), threads_(std::max(1, options.threads)) {}
 
+Service::~Service() { DetachBatch(); }
+
+void Service::DetachBatch() {
+  if (response_.has_step()) (void)response_.unsafe_arena_release_step();
+  if (response_.has_reset()) (void)response_.unsafe_arena_release_reset();
+}
+
+void Service::ReplyBatch(const PoolEntry& entry, bool reset, v1::Response* response) {
+  ClearBatchKeepingBuffers(&batch_);
+  BatchToProto(entry.result, entry.pool->spec(), &batch_, entry.layout, &reply_frames_);
+  if (reset) {
+    response->unsafe_arena_set_allocated_reset(&batch_);
+  } else {
+    response->unsafe_arena_set_allocated_step(&batch_);
+  }
+}
+
 const std::string& Service::ErrorResponse(uint64_t request_id, const Status& status) {
   ++errors_;
   reply_frames_.clear();
+  DetachBatch();
   response_.Clear();
   response_.set_request_id(request_id);
   StatusToProto(status, response_.mutable_status());
@@ -43,12 +61,14 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
                    ": this server speaks version " + std::to_string(kProtocolVersion)));
   }
   reply_frames_.clear();
+  DetachBatch();
   response_.Clear();
   response_.set_request_id(request.request_id());
   Status status = Dispatch(client, request, now_s, &response_);
   if (!status.ok()) return ErrorResponse(request.request_id(), status);
   StatusToProto(status, response_.mutable_status());
   response_.SerializeToString(&serialized_);
+  DetachBatch();
   return serialized_;
 }
 
@@ -145,8 +165,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
       ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
-      BatchToProto(entry->result, entry->pool->spec(), response->mutable_reset(), entry->layout,
-                   &reply_frames_);
+      ReplyBatch(*entry, /*reset=*/true, response);
       return Status::Ok();
     }
     case v1::Request::kStep: {
@@ -162,8 +181,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
           entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
       env_steps_ += envs;
       for (uint8_t a : entry->result.active) agent_steps_ += a;
-      BatchToProto(entry->result, entry->pool->spec(), response->mutable_step(), entry->layout,
-                   &reply_frames_);
+      ReplyBatch(*entry, /*reset=*/false, response);
       return Status::Ok();
     }
     case v1::Request::kClose: {

@@ -38,6 +38,7 @@ class Service {
  public:
   // Starts the worker threads.
   explicit Service(const ServiceOptions& options);
+  ~Service();
 
   // Handles one request payload from `client` at time `now_s` (seconds, any monotonic origin)
   // and returns the serialised Response, valid until the next call. Never throws; bad input
@@ -77,6 +78,10 @@ class Service {
   // Removes a pool and returns its envs and aircraft to the caps; returns the next entry.
   std::map<uint64_t, PoolEntry>::iterator ErasePool(std::map<uint64_t, PoolEntry>::iterator it);
   void FillStats(v1::StatsResponse* out, double now_s) const;
+  // Fills batch_ and lends it to response_ as the reset or step body.
+  void ReplyBatch(const PoolEntry& entry, bool reset, v1::Response* response);
+  // Takes batch_ back from response_, which must never free it.
+  void DetachBatch();
 
   const ServiceOptions options_;
   ThreadPool threads_;
@@ -85,10 +90,12 @@ class Service {
   uint64_t total_envs_ = 0, total_aircraft_ = 0;
   uint64_t requests_ = 0, errors_ = 0, env_steps_ = 0, agent_steps_ = 0, reclaimed_ = 0;
   double start_s_ = -1;
-  // Reused across requests: cleared protobuf messages keep their buffers, so steady-state
-  // stepping does not allocate (and page-fault) a fresh multi-100 KB response each time.
+  // Reused across requests. Clear() frees oneof bodies and submessages, so batch replies are
+  // built in batch_, which keeps its tensors' buffers: steady-state stepping does not allocate
+  // (and page-fault) a fresh multi-100 KB response each time.
   v1::Request request_;
   v1::Response response_;
+  v1::Batch batch_;  // the body of every reset and step reply, lent to response_
   std::string serialized_;
   std::vector<TensorFrame> reply_frames_;
   std::vector<float> actions_;  // the step being decoded
