@@ -74,17 +74,29 @@ class Connection:
         process pays a scheduler hop and cold caches (about 60 us per round trip on a 2-core VM,
         bench/client_bench.py); spinning trades a core's time for that latency."""
         self.endpoint = endpoint
-        self.timeout_s = timeout_s
+        self._timeout_s = timeout_s
         self.spin_ns = int(spin_us * 1000)
         self._context = context or zmq.Context.instance()
         self._socket = self._context.socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.connect(endpoint)
-        self._rcvtimeo = -1
+        self._default_rcvtimeo = max(1, int(timeout_s * 1000))
+        self._socket.setsockopt(zmq.RCVTIMEO, self._default_rcvtimeo)
+        self._rcvtimeo = self._default_rcvtimeo
         self._ids = itertools.count(1)
         # Responses (with their frames) that arrived while another request was awaited.
         self._pending: Dict[int, tuple] = {}
         self._outstanding: set[int] = set()
+
+    @property
+    def timeout_s(self) -> float:
+        """How long a receive waits for a response unless the call says otherwise."""
+        return self._timeout_s
+
+    @timeout_s.setter
+    def timeout_s(self, value: float) -> None:
+        self._timeout_s = value
+        self._default_rcvtimeo = max(1, int(value * 1000))
 
     def send(self, kind: str, message) -> int:
         """Sends a request whose body is ``message`` (a ``pb.<Kind>Request``); returns its id."""
@@ -126,24 +138,20 @@ class Connection:
 
     def _receive(self, timeout_s: float | None):
         """The next response and the frames after it (a list, or () for a single frame)."""
-        timeout = self.timeout_s if timeout_s is None else timeout_s
-        # A receive timeout on the socket rather than zmq_poll: one wake-up less per round trip.
-        timeout_ms = max(1, int(timeout * 1000))
-        if timeout_ms != self._rcvtimeo:
-            self._socket.setsockopt(zmq.RCVTIMEO, timeout_ms)
-            self._rcvtimeo = timeout_ms
-        frame = None
-        if self.spin_ns:
-            deadline = time.perf_counter_ns() + self.spin_ns
-            while frame is None and time.perf_counter_ns() < deadline:
-                try:
-                    frame = self._socket.recv(zmq.NOBLOCK, copy=False)
-                except zmq.Again:
-                    pass
+        socket = self._socket
+        if timeout_s is not None or self._rcvtimeo != self._default_rcvtimeo:
+            # A receive timeout on the socket rather than zmq_poll: one wake-up less per round
+            # trip. Set only when it changes (the hot path skips all of this).
+            timeout_ms = max(1, int((self.timeout_s if timeout_s is None else timeout_s) * 1000))
+            if timeout_ms != self._rcvtimeo:
+                socket.setsockopt(zmq.RCVTIMEO, timeout_ms)
+                self._rcvtimeo = timeout_ms
+        frame = self._spin() if self.spin_ns else None
         try:
             if frame is None:
-                frame = self._socket.recv(copy=False)
+                frame = socket.recv(copy=False)
         except zmq.Again:
+            timeout = self.timeout_s if timeout_s is None else timeout_s
             raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
         response = pb.Response()
         response.ParseFromString(frame.buffer)
@@ -155,6 +163,16 @@ class Connection:
             while frames[-1].more:
                 frames.append(self._socket.recv(copy=False))
         return response, frames
+
+    def _spin(self):
+        """Busy-polls up to spin_us for a frame; None if none came."""
+        deadline = time.perf_counter_ns() + self.spin_ns
+        while time.perf_counter_ns() < deadline:
+            try:
+                return self._socket.recv(zmq.NOBLOCK, copy=False)
+            except zmq.Again:
+                pass
+        return None
 
     def recv(self, request_id: int, timeout_s: float | None = None):
         """Waits for the response to ``request_id``; returns its body or raises AtcsimError."""

@@ -215,9 +215,10 @@ class RemotePool:
 
     def step_async(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> int:
         """Sends a step with actions [B, A, action_dim]; returns the request id for ``wait``."""
-        a = np.asarray(actions)
-        if a.dtype != _F32 or not a.flags.c_contiguous:
-            a = np.ascontiguousarray(a, dtype=_F32)
+        a = actions if type(actions) is np.ndarray else np.asarray(actions)
+        if a.dtype != _F32:
+            a = a.astype(_F32)
+        # tobytes() writes C order whatever the array's strides.
         if env_ids is None and a.shape == self._step_encoder.shape and self._step_encoder.usable:
             request_id = self.connection.send_encoded(self._step_encoder, a.tobytes())
             self._ids_in_flight[request_id] = self._all_ids

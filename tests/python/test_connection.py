@@ -49,3 +49,31 @@ def test_fast_path_steps_still_get_the_servers_errors(server):
     obs, *_ = env.step(np.zeros((2, 5, 2), np.float64))  # converted, then spliced
     assert obs.shape == (2, 5, 36)
     env.close()
+
+
+def test_timeouts_per_call_and_by_default_raise_and_leave_the_request_in_flight():
+    """Nobody answers on this endpoint: a receive gives up after the call's timeout, then after a
+    changed default, each time with AtcsimTimeout, and the request can still be waited for."""
+    import time
+    import zmq
+    from atcsim.connection import Connection
+    from atcsim.errors import AtcsimTimeout
+
+    silent = zmq.Context.instance().socket(zmq.ROUTER)
+    port = silent.bind_to_random_port("tcp://127.0.0.1")
+    conn = Connection(f"tcp://127.0.0.1:{port}", timeout_s=30)
+    request_id = conn.send("stats", pb.StatsRequest())
+    t0 = time.monotonic()
+    with pytest.raises(AtcsimTimeout, match="within 0.05 s"):
+        conn.recv(request_id, timeout_s=0.05)
+    conn.timeout_s = 0.1
+    with pytest.raises(AtcsimTimeout, match="within 0.1 s"):
+        conn.recv(request_id)
+    assert time.monotonic() - t0 < 5  # neither waited the 30 s it was made with
+    identity, payload = silent.recv_multipart()  # the server side answers at last
+    reply = pb.Response(request_id=request_id)
+    reply.stats.pools = 7
+    silent.send_multipart([identity, reply.SerializeToString()])
+    assert conn.recv(request_id).pools == 7
+    conn.close()
+    silent.close()
