@@ -18,20 +18,21 @@ _F32 = np.dtype("<f4")
 _BOOL = np.dtype(np.bool_)
 
 
-def tensor_bytes(t: "pb.Tensor", frames: Sequence = ()):
-    """A tensor's bytes: inline, or where the out-of-band frame it names holds them
-    (tensor_frames and packed_tensors pools), read-only either way so arrays behave the same
-    whatever the batch size and layout."""
-    if not t.frame:
+def tensor_bytes(t: "pb.Tensor", frames: Sequence = (), packed: bytes = b""):
+    """A tensor's bytes: inline, in the batch's packed blob, or in the out-of-band frame it
+    names (tensor_frames and packed_tensors pools); read-only whatever the layout."""
+    if not t.frame and not packed:
         return t.data
     size = int(np.prod(t.shape, dtype=np.int64)) * np.dtype(_DTYPES[t.dtype]).itemsize
-    return frames[t.frame - 1].buffer.toreadonly()[t.offset:t.offset + size]
+    blob = frames[t.frame - 1].buffer.toreadonly() if t.frame else memoryview(packed)
+    return blob[t.offset:t.offset + size]
 
 
-def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = ()) -> np.ndarray:
+def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = (), packed: bytes = b"") -> np.ndarray:
     """Decodes a tensor without copying (the array is read-only and views the message bytes, or
     the ZeroMQ frame's, which it keeps alive)."""
-    return np.frombuffer(tensor_bytes(t, frames), dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
+    return np.frombuffer(tensor_bytes(t, frames, packed),
+                         dtype=_DTYPES[t.dtype]).reshape(tuple(t.shape))
 
 
 class PackedLayout:
@@ -115,18 +116,24 @@ class Batch:
     @staticmethod
     def decode_packed(b: "pb.Batch", layout: PackedLayout, env_ids: np.ndarray,
                       frames: Sequence) -> "Batch":
-        """Decodes a packed_tensors batch: every array views the one frame at the place the
-        layout computes, without reading the Tensors (a test checks them against from_proto)."""
-        if len(frames) != 1 or len(frames[0]) != layout.size:
-            raise AtcsimError("PROTOCOL", f"a packed batch of {len(env_ids)} envs needs one "
-                              f"frame of {layout.size} bytes, got {[len(f) for f in frames]}")
-        record = np.ndarray((), layout.dtype, frames[0].buffer.toreadonly())
+        """Decodes a packed_tensors batch: every array views the blob (Batch.packed, or the one
+        frame a large blob travels in) at the place the layout computes, without reading the
+        Tensors (a test checks them against from_proto)."""
+        if frames:
+            blob = frames[0].buffer.toreadonly() if len(frames) == 1 else None
+        else:
+            blob = b.packed  # bytes: its data is 16-byte aligned
+        if blob is None or len(blob) != layout.size:
+            got = [len(f) for f in frames] if frames else len(blob)
+            raise AtcsimError("PROTOCOL", f"a packed batch of {len(env_ids)} envs needs a blob "
+                              f"of {layout.size} bytes, got {got}")
+        record = np.ndarray((), layout.dtype, blob)
         obs = record["obs"]
         state = record["state"] if layout.with_state else obs
         if not (obs.flags.aligned and state.flags.aligned):
-            # ZeroMQ carves small frames out of its receive buffer at any address; a copy (bytes
-            # data is 16-byte aligned) is cheaper than misaligned float arrays downstream.
-            record = np.ndarray((), layout.dtype, bytes(frames[0].buffer))
+            # ZeroMQ may hand a frame over at any address; a copy (bytes data is 16-byte
+            # aligned) is cheaper than misaligned float arrays downstream.
+            record = np.ndarray((), layout.dtype, bytes(blob))
             obs = record["obs"]
         return Batch(env_ids, obs, record["reward"], record["terminated"], record["truncated"],
                      record["active"], record["present"], record["autoreset"],
@@ -136,16 +143,16 @@ class Batch:
     @staticmethod
     def from_proto(b: "pb.Batch", frames: Sequence = ()) -> "Batch":
         """Decodes any batch from what its Tensors say (dtype, shape, frame, offset)."""
+        def array(t):
+            return tensor_to_numpy(t, frames, b.packed)
+
         return Batch(
-            env_ids=np.array(b.env_ids, dtype=np.int64), obs=tensor_to_numpy(b.obs, frames),
-            reward=tensor_to_numpy(b.reward, frames),
-            terminated=tensor_to_numpy(b.terminated, frames).view(bool),
-            truncated=tensor_to_numpy(b.truncated, frames).view(bool),
-            active=tensor_to_numpy(b.active, frames).view(bool),
-            present=tensor_to_numpy(b.present, frames).view(bool),
-            autoreset=tensor_to_numpy(b.autoreset, frames).view(bool),
+            env_ids=np.array(b.env_ids, dtype=np.int64), obs=array(b.obs),
+            reward=array(b.reward), terminated=array(b.terminated).view(bool),
+            truncated=array(b.truncated).view(bool), active=array(b.active).view(bool),
+            present=array(b.present).view(bool), autoreset=array(b.autoreset).view(bool),
             episodes=[metrics_to_dict(m) for m in b.episodes],
-            state=tensor_to_numpy(b.state, frames) if b.HasField("state") else None)
+            state=array(b.state) if b.HasField("state") else None)
 
 
 def close_quietly(pool: Optional["RemotePool"], connection, server) -> None:

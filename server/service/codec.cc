@@ -35,15 +35,33 @@ class TensorPlacer {
         packed_end_ += bytes;
         out->set_frame(1);
         out->set_offset(frames_->back().offset);
+        packed_.push_back(out);
         return;
     }
     out->set_data(data.data(), bytes);
+  }
+
+  // A packed blob under kTensorFrameMinBytes goes into Batch.packed instead of frame 1: a frame
+  // of its own costs a small reply more than the copy.
+  void Finish(v1::Batch* out) {
+    if (layout_ != TensorLayout::kPacked || packed_end_ >= kTensorFrameMinBytes) {
+      out->clear_packed();
+      return;
+    }
+    std::string* blob = out->mutable_packed();
+    blob->assign(packed_end_, '\0');  // keeps the capacity: no allocation per reply
+    for (const TensorFrame& piece : *frames_) {
+      std::memcpy(blob->data() + piece.offset, piece.data, piece.size);
+    }
+    frames_->clear();
+    for (v1::Tensor* t : packed_) t->set_frame(0);
   }
 
  private:
   const TensorLayout layout_;
   std::vector<TensorFrame>* const frames_;
   size_t packed_end_ = 0;
+  std::vector<v1::Tensor*> packed_;
 };
 
 void MetricsToProto(const FinishedEpisode& e, v1::EpisodeMetrics* out) {
@@ -133,6 +151,7 @@ void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, Te
   } else {
     out->clear_state();
   }
+  place.Finish(out);
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
 }
 

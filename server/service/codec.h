@@ -21,7 +21,8 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
 enum class TensorLayout {
   kInline,       // every tensor inside the Response message
   kLargeFrames,  // tensors of at least kTensorFrameMinBytes in frames of their own
-  kPacked,       // all tensors in one frame, each at a kPackedAlignment multiple
+  kPacked,       // all tensors in one blob, each at a kPackedAlignment multiple: Batch.packed
+                 // when under kTensorFrameMinBytes, else one frame
 };
 
 // Bytes that travel out of band: `size` bytes from `data`, `offset` bytes into the `frame`-th
@@ -35,7 +36,7 @@ struct TensorFrame {
   size_t offset = 0;
 };
 
-// Tensors at least this large go out of band in a kLargeFrames pool.
+// Tensors (kLargeFrames) and packed blobs (kPacked) at least this large go out of band.
 inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
 // Where each tensor of a kPacked batch starts: the next multiple of this many bytes.
 inline constexpr size_t kPackedAlignment = 16;

@@ -133,6 +133,7 @@ def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, 
         known_ids = pool._ids_in_flight.pop(request_id)
         body, frames = conn.recv_with_frames(request_id)
         with_frames += len(frames) > 0
+        assert (len(body.packed) > 0) == (layout == "packed" and not frames)
         fast = pool.decode(body, known_ids, frames)
         general = Batch.from_proto(body, frames)
         for name in fields:
@@ -143,11 +144,9 @@ def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, 
         ended += len(fast.episodes)
         checked += 1
     assert checked == len(requests) and (ended > 0 or aircraft >= 10)
-    # Packed batches always come with a frame; only the big framed pool's full batches have
-    # tensors over the 32 KiB line (its half batches do not); inline ones never do.
-    if layout == "packed":
-        assert with_frames == checked
-    elif layout == "frames":
+    # Only the big pools' full batches have a tensor (framed) or a blob (packed) over the 32 KiB
+    # line (their half batches do not); inline pools and the small pools never use frames.
+    if aircraft >= 10:
         assert 0 < with_frames < checked
     else:
         assert with_frames == 0
@@ -186,8 +185,10 @@ def test_every_layout_gives_the_same_batches(server):
 
 
 def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server):
-    """ZeroMQ may hand a small frame over at any address: the arrays still come out aligned and
-    equal. A frame of the wrong length is a protocol error, not garbage arrays."""
+    """ZeroMQ may hand a frame over at any address: the arrays still come out aligned and
+    equal. A blob of the wrong length, in a frame or in the message, is a protocol error, not
+    garbage arrays."""
+    from atcsim._proto import pb
     from atcsim.connection import Connection
     from atcsim.errors import AtcsimError
     from atcsim.remote_pool import RemotePool
@@ -200,17 +201,33 @@ def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server
             return len(self.buffer)
 
     conn = Connection(server.endpoint, timeout_s=30)
-    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 7}, 3, base_seed=1, with_state=True)
+    # 16 envs x 20 aircraft: a blob over 32 KiB, so it travels as a frame.
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 20}, 16, base_seed=1, with_state=True)
     request_id = pool.reset_async()
     ids = pool._ids_in_flight.pop(request_id)
     body, frames = conn.recv_with_frames(request_id)
+    assert len(frames) == 1 and not body.packed
     want = pool.decode(body, ids, frames)
     got = pool.decode(body, ids, [ShiftedFrame(frames[0])])
     for name in ("obs", "reward", "state", "active"):
         assert getattr(got, name).flags.aligned and np.array_equal(getattr(got, name),
                                                                    getattr(want, name)), name
-    with pytest.raises(AtcsimError, match="needs one frame of"):
+    with pytest.raises(AtcsimError, match="needs a blob of"):
         pool.decode(body, ids, [ShiftedFrame(frames[0], cut=4)])
+    with pytest.raises(AtcsimError, match="needs a blob of"):
+        pool.decode(body, ids, [frames[0], frames[0]])
+    # Half the envs: under 32 KiB, the blob rides in the message.
+    half = pool.step(np.zeros((8, 20, 2), np.float32), list(range(8)))
+    request_id = pool.step_async(np.zeros((8, 20, 2), np.float32), list(range(8)))
+    ids = pool._ids_in_flight.pop(request_id)
+    body, frames = conn.recv_with_frames(request_id)
+    assert not frames and body.packed
+    short = pb.Batch()
+    short.CopyFrom(body)
+    short.packed = body.packed[:-4]
+    with pytest.raises(AtcsimError, match="needs a blob of"):
+        pool.decode(short, ids, frames)
+    assert half.obs.flags.aligned and half.obs.shape == (8, 20, 36)
     pool.close()
     conn.close()
 

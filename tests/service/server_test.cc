@@ -89,8 +89,8 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
     CHECK(resp.reset().obs().frame() == 1);
     CHECK(parts[1].size() == size_t{16} * 20 * 36 * sizeof(float));
   }
-  SECTION("a packed_tensors pool's batch arrives as one message and one zero-padded frame") {
-    v1::Request make = MakeRequest("SA", 5, 3);
+  SECTION("a packed_tensors pool's big batch arrives as one message and one zero-padded frame") {
+    v1::Request make = MakeRequest("SA", 20, 16);
     make.mutable_make()->set_packed_tensors(true);
     v1::Response made = RoundTrip(dealer, make.SerializeAsString());
     REQUIRE(made.status().code() == v1::OK);
@@ -107,16 +107,40 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
     REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
     REQUIRE(resp.status().code() == v1::OK);
     const v1::Batch& b = resp.reset();
-    // obs 3x5x36 floats at 0, reward 3x5 floats at 2160, four 3x5 flag tensors at 2224, 2240,
-    // 2256, 2272, autoreset 3 bytes at 2288: 2291 bytes in all.
+    CHECK(b.packed().empty());
+    // obs 16x20x36 floats at 0, reward 16x20 floats at 46080, four 16x20 flag tensors at 47360,
+    // 47680, 48000, 48320, autoreset 16 bytes at 48640: 48656 bytes in all.
+    CHECK(b.obs().frame() == 1);
     CHECK(b.obs().offset() == 0);
+    CHECK(b.reward().offset() == 46080);
+    CHECK(b.terminated().offset() == 47360);
+    CHECK(b.present().offset() == 48320);
+    CHECK(b.autoreset().offset() == 48640);
+    CHECK(parts[1].size() == 48656);
+  }
+  SECTION("a packed_tensors pool's small batch arrives as one message holding the blob") {
+    v1::Request make = MakeRequest("SA", 5, 3);
+    make.mutable_make()->set_packed_tensors(true);
+    v1::Response made = RoundTrip(dealer, make.SerializeAsString());
+    REQUIRE(made.status().code() == v1::OK);
+    v1::Request reset = NewRequest(5);
+    reset.mutable_reset()->set_pool_id(made.make().pool_id());
+    dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
+    zmq::message_t reply;
+    REQUIRE(dealer.recv(reply).has_value());
+    CHECK(!reply.more());  // one frame: no blob after it
+    v1::Response resp;
+    REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
+    REQUIRE(resp.status().code() == v1::OK);
+    const v1::Batch& b = resp.reset();
+    // obs 3x5x36 floats at 0, reward 3x5 floats at 2160 (to 2220), flags from 2224, autoreset 3
+    // bytes at 2288: 2291 bytes.
+    CHECK(b.obs().frame() == 0);
     CHECK(b.reward().offset() == 2160);
     CHECK(b.terminated().offset() == 2224);
     CHECK(b.autoreset().offset() == 2288);
-    CHECK(parts[1].size() == 2291);
-    const auto* bytes = static_cast<const unsigned char*>(parts[1].data());
-    for (size_t k = 2220; k < 2224; ++k) CHECK(bytes[k] == 0);  // the gap after reward
-    for (size_t k = 2288; k < 2291; ++k) CHECK(bytes[k] == 0);  // a reset is not an autoreset
+    REQUIRE(b.packed().size() == 2291);
+    for (size_t k = 2220; k < 2224; ++k) CHECK(b.packed()[k] == 0);  // the gap after reward
   }
   SECTION("pipelined requests come back with their ids") {
     for (uint64_t id = 10; id < 20; ++id) {

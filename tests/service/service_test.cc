@@ -64,13 +64,17 @@ TEST_CASE("Make, reset, step and close a pool") {
   CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
 }
 
-TEST_CASE("A packed_tensors pool sends every tensor in one frame, byte for byte the inline ones") {
+TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte the inline ones") {
+  // 3 envs x 7 aircraft: a blob of a few KB, inside the message. 16 envs x 20 aircraft: over
+  // 32 KiB, in a frame of its own.
+  const int envs = GENERATE(3, 16);
+  const int aircraft = envs == 3 ? 7 : 20;
   Service service(ServiceOptions{});
-  v1::Request packed_make = MakeRequest("PA", 7, 3);
+  v1::Request packed_make = MakeRequest("PA", aircraft, envs);
   packed_make.mutable_make()->set_packed_tensors(true);
   packed_make.mutable_make()->set_tensor_frames(true);  // packed wins
   packed_make.mutable_make()->set_with_state(true);
-  v1::Request inline_make = MakeRequest("PA", 7, 3);
+  v1::Request inline_make = MakeRequest("PA", aircraft, envs);
   inline_make.mutable_make()->set_with_state(true);
   const uint64_t packed = Call(&service, packed_make).make().pool_id();
   const uint64_t inline_pool = Call(&service, inline_make).make().pool_id();
@@ -81,7 +85,7 @@ TEST_CASE("A packed_tensors pool sends every tensor in one frame, byte for byte 
       r.mutable_reset()->set_pool_id(inline_pool);
     } else {
       r.mutable_step()->set_pool_id(inline_pool);
-      SetActions(r.mutable_step()->mutable_actions(), 3, 7, 1, 0.5f);
+      SetActions(r.mutable_step()->mutable_actions(), envs, aircraft, 1, 0.5f);
     }
     const v1::Response want = Call(&service, r);
     REQUIRE(want.status().code() == v1::OK);
@@ -95,7 +99,18 @@ TEST_CASE("A packed_tensors pool sends every tensor in one frame, byte for byte 
     REQUIRE(got.status().code() == v1::OK);
     const v1::Batch& w = reset ? want.reset() : want.step();
     const v1::Batch& g = reset ? got.reset() : got.step();
-    const std::vector<TensorFrame> pieces = service.reply_frames();
+    CHECK(w.packed().empty());
+    // The blob: the message's packed field, or the frame assembled from the reply's pieces.
+    std::string blob = g.packed();
+    const uint32_t frame = blob.empty() ? 1 : 0;
+    CHECK(blob.empty() == (envs == 16));
+    for (const TensorFrame& piece : service.reply_frames()) {
+      CHECK(piece.frame == 1);
+      CHECK(piece.offset >= blob.size());
+      blob.resize(piece.offset, '\0');
+      blob.append(static_cast<const char*>(piece.data), piece.size);
+    }
+    CHECK((blob.size() < kTensorFrameMinBytes) == (envs == 3));
     const std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>> tensors = {
         {&g.obs(), &w.obs()},
         {&g.reward(), &w.reward()},
@@ -105,23 +120,21 @@ TEST_CASE("A packed_tensors pool sends every tensor in one frame, byte for byte 
         {&g.present(), &w.present()},
         {&g.autoreset(), &w.autoreset()},
         {&g.state(), &w.state()}};
-    REQUIRE(pieces.size() == tensors.size());
     size_t end = 0;
-    for (size_t k = 0; k < pieces.size(); ++k) {
-      const v1::Tensor& t = *tensors[k].first;
-      const std::string& bytes = tensors[k].second->data();
-      CHECK(pieces[k].frame == 1);
-      CHECK(pieces[k].offset % kPackedAlignment == 0);
-      CHECK(pieces[k].offset >= end);
-      CHECK(pieces[k].offset < end + kPackedAlignment);  // packed: no more than alignment
-      end = pieces[k].offset + pieces[k].size;
-      CHECK(t.frame() == 1);
-      CHECK(t.offset() == pieces[k].offset);
-      CHECK(t.data().empty());
-      CHECK(t.dtype() == tensors[k].second->dtype());
-      REQUIRE(pieces[k].size == bytes.size());
-      CHECK(std::memcmp(pieces[k].data, bytes.data(), bytes.size()) == 0);
+    for (const auto& [t, inline_t] : tensors) {
+      const std::string& bytes = inline_t->data();
+      CHECK(t->frame() == frame);
+      CHECK(t->data().empty());
+      CHECK(t->dtype() == inline_t->dtype());
+      CHECK(t->offset() % kPackedAlignment == 0);
+      CHECK(t->offset() >= end);
+      CHECK(t->offset() < end + kPackedAlignment);  // no more padding than the alignment needs
+      for (size_t k = end; k < t->offset(); ++k) CHECK(blob[k] == 0);
+      end = t->offset() + bytes.size();
+      REQUIRE(end <= blob.size());
+      CHECK(blob.compare(t->offset(), bytes.size(), bytes) == 0);
     }
+    CHECK(end == blob.size());
   }
   v1::Request hello = NewRequest();
   hello.mutable_hello();
