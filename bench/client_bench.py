@@ -6,7 +6,7 @@
    default) and busy-polling for the next one (--spin-us), and with the client sleeping in recv
    or spinning;
 2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
-   256 envs per request (synchronous, and with two half-batches in flight);
+   256 envs per request (one request at a time, and two in flight);
 3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run).
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
@@ -104,16 +104,20 @@ def interleaved(runners, iterations, block=250):
 
 
 def throughput(endpoint, num_envs, seconds, pipelined):
-    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, num_envs,
+    """Agent-steps per second with ``num_envs`` envs per request: one request at a time, or
+    (pipelined) two in flight over a pool of twice as many envs, the second half stepping while
+    the learner takes in the first (what step_async/step_wait are for)."""
+    pool_envs = 2 * num_envs if pipelined else num_envs
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, pool_envs,
                             endpoint=endpoint, seed=2)
     env.reset()
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (8,) + env.action_space.shape).astype(np.float32)
-    half = num_envs // 2
-    first, second = list(range(half)), list(range(half, num_envs))
+    half = num_envs
+    first, second = list(range(half)), list(range(half, pool_envs))
     agent_steps, k = 0, 0
     t0 = time.perf_counter()
-    if pipelined and half > 0:
+    if pipelined:
         pending = env.step_async(actions[0][:half], first)
         while time.perf_counter() - t0 < seconds:
             other = env.step_async(actions[k % 8][half:], second)
@@ -184,12 +188,12 @@ def main():
         print(f"\nbatched throughput to Python, SA M=20 N=4, server --threads {args.threads} "
               "(agent-steps/s):")
         print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
-        print(f"  {'envs':>5} {'sync':>10} {'pipelined':>10} {'best/core':>10}")
+        print(f"  {'envs/request':>12} {'sync':>10} {'2 in flight':>12} {'best/core':>10}")
         for n in (1, 16, 64, 256):
             sync = throughput(server.endpoint, n, args.seconds, pipelined=False)
-            piped = throughput(server.endpoint, n, args.seconds, pipelined=True) if n > 1 else sync
+            piped = throughput(server.endpoint, n, args.seconds, pipelined=True)
             best = max(sync, piped)
-            print(f"  {n:>5} {sync / 1e6:9.2f}M {piped / 1e6:9.2f}M {best / core:9.2f}x")
+            print(f"  {n:>12} {sync / 1e6:9.2f}M {piped / 1e6:11.2f}M {best / core:9.2f}x")
     finally:
         server.stop()
         spinning.stop()

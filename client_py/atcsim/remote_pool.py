@@ -129,10 +129,10 @@ class Batch:
                               f"of {layout.size} bytes, got {got}")
         record = np.ndarray((), layout.dtype, blob)
         obs = record["obs"]
-        state = record["state"] if layout.with_state else obs
-        if not (obs.flags.aligned and state.flags.aligned):
+        if frames and not (obs.flags.aligned and (
+                not layout.with_state or record["state"].flags.aligned)):
             # ZeroMQ may hand a frame over at any address; a copy (bytes data is 16-byte
-            # aligned) is cheaper than misaligned float arrays downstream.
+            # aligned, like Batch.packed's) is cheaper than misaligned float arrays downstream.
             record = np.ndarray((), layout.dtype, bytes(blob))
             obs = record["obs"]
         return Batch(env_ids, obs, record["reward"], record["terminated"], record["truncated"],
