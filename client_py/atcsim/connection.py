@@ -35,9 +35,9 @@ class StepEncoder:
     """Serialises full-batch step requests of one pool by splicing: the bytes protobuf writes
     for a ``Request`` are its protocol version, its id, then the step body, whose last field is
     the actions blob; only the id and the blob change from step to step, so the rest is
-    serialised once, here, by protobuf itself. Saves the per-step message objects, which cost
-    more than the step itself on a small batch (bench/client_bench.py). A test checks the
-    bytes against ``SerializeToString``."""
+    serialised once, here, by protobuf itself. Saves building and serialising a message per
+    step (1.6 us in a tight loop, several times that in a round trip, where the client's code
+    runs with cold caches). A test checks the bytes against ``SerializeToString``."""
 
     def __init__(self, pool_id: int, shape: tuple):
         self.shape = tuple(shape)
@@ -51,7 +51,7 @@ class StepEncoder:
             request.step.actions.data = fill * size
             templates.append(request.SerializeToString())
         version = pb.Request(protocol_version=PROTOCOL_VERSION).SerializeToString()
-        head, tail = templates[0][:len(templates[0]) - size], templates[1][:len(templates[1]) - size]
+        head, tail = (t[:len(t) - size] for t in templates)
         # The splice is sound only if the blob comes last and the version first; a runtime that
         # orders fields otherwise gets the message path (``usable`` False).
         self.usable = (head == tail and templates[0].startswith(version) and

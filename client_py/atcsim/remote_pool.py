@@ -36,9 +36,9 @@ def tensor_to_numpy(t: "pb.Tensor", frames: Sequence = (), packed: bytes = b"") 
 
 
 class PackedLayout:
-    """Where each tensor of a packed batch of ``num_envs`` envs lies in its frame: the order and
+    """Where each tensor of a packed batch of ``num_envs`` envs lies in its blob: the order and
     16-byte alignment MakeRequest.packed_tensors fixes, with the spec's shapes. ``dtype`` is
-    the whole frame as one numpy record whose fields are the tensors: one array over the frame
+    the whole blob as one numpy record whose fields are the tensors: one array over the blob
     and a field lookup per tensor is the cheapest way numpy has to make the views."""
 
     ALIGNMENT = 16
@@ -58,7 +58,7 @@ class PackedLayout:
             offsets.append(end)
             end += dtype.itemsize * int(np.prod(field_shape, dtype=np.int64))
         self.offsets = offsets
-        self.size = end  # the frame's length
+        self.size = end  # the blob's length
         self.dtype = np.dtype({"names": list(self.NAMES[:len(fields)]), "formats": fields,
                                "offsets": offsets, "itemsize": end})
 
@@ -175,9 +175,10 @@ class RemotePool:
     def __init__(self, connection: Connection, config: ConfigLike, num_envs: int,
                  seeds: Optional[Sequence[int]] = None, base_seed: int = 0,
                  with_state: bool = False, layout: str = "packed"):
-        """``layout``: how batch tensors travel. "packed" (the default): all in one ZeroMQ frame
-        after a small message, which the arrays view in place; "frames": tensors of 32 KiB or
-        more in frames of their own; "inline": all inside the message (single-frame replies)."""
+        """``layout``: how batch tensors travel. "packed" (the default): all in one blob, inside
+        the message under 32 KiB and else in a frame after it, which the arrays view in place;
+        "frames": tensors of 32 KiB or more in frames of their own; "inline": every tensor inside
+        the message (single-frame replies, for clients that read no multipart messages)."""
         if layout not in _LAYOUTS:
             raise ValueError(f"layout={layout!r}: one of {_LAYOUTS}")
         self.connection = connection
@@ -230,9 +231,9 @@ class RemotePool:
             request_id = self.connection.send_encoded(self._step_encoder, a.tobytes())
             self._ids_in_flight[request_id] = self._all_ids
             return request_id
-        # Partial batches and wrong shapes (which the server names in its error) take the message
-        # path. A fresh message filled in place: reusing one would keep every old actions blob in the
-        # message's arena (upb frees it only with the message).
+        # Partial batches and wrong shapes (which the server names in its error) take the
+        # message path: a fresh message filled in place. Reusing one would keep every old
+        # actions blob in the message's arena (upb frees it only with the message).
         request = pb.Request()
         step = request.step
         step.pool_id = self.pool_id
