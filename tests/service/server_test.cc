@@ -40,6 +40,21 @@ v1::Response RoundTrip(zmq::socket_t& dealer, const std::string& payload) {
   return response;
 }
 
+// Makes a pool with `make`, resets it and returns every frame of the reset's reply.
+std::vector<zmq::message_t> MakeAndReset(zmq::socket_t& dealer, const v1::Request& make) {
+  v1::Response made = RoundTrip(dealer, make.SerializeAsString());
+  REQUIRE(made.status().code() == v1::OK);
+  v1::Request reset = NewRequest(4);
+  reset.mutable_reset()->set_pool_id(made.make().pool_id());
+  dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
+  std::vector<zmq::message_t> parts;
+  do {
+    parts.emplace_back();
+    REQUIRE(dealer.recv(parts.back()).has_value());
+  } while (parts.back().more());
+  return parts;
+}
+
 TEST_CASE("The server answers over a real socket and survives bad input") {
   RunningServer rs;
   CHECK(rs.endpoint.rfind("tcp://127.0.0.1:", 0) == 0);
@@ -72,16 +87,7 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
   SECTION("a tensor_frames pool's batch arrives as a multipart message") {
     v1::Request make = MakeRequest("SA", 20, 16);
     make.mutable_make()->set_tensor_frames(true);
-    v1::Response made = RoundTrip(dealer, make.SerializeAsString());
-    REQUIRE(made.status().code() == v1::OK);
-    v1::Request reset = NewRequest(4);
-    reset.mutable_reset()->set_pool_id(made.make().pool_id());
-    dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
-    std::vector<zmq::message_t> parts;
-    do {
-      parts.emplace_back();
-      REQUIRE(dealer.recv(parts.back()).has_value());
-    } while (parts.back().more());
+    const std::vector<zmq::message_t> parts = MakeAndReset(dealer, make);
     REQUIRE(parts.size() == 2);
     v1::Response resp;
     REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
@@ -92,16 +98,7 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
   SECTION("a packed_tensors pool's big batch arrives as one message and one zero-padded frame") {
     v1::Request make = MakeRequest("SA", 20, 16);
     make.mutable_make()->set_packed_tensors(true);
-    v1::Response made = RoundTrip(dealer, make.SerializeAsString());
-    REQUIRE(made.status().code() == v1::OK);
-    v1::Request reset = NewRequest(4);
-    reset.mutable_reset()->set_pool_id(made.make().pool_id());
-    dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
-    std::vector<zmq::message_t> parts;
-    do {
-      parts.emplace_back();
-      REQUIRE(dealer.recv(parts.back()).has_value());
-    } while (parts.back().more());
+    const std::vector<zmq::message_t> parts = MakeAndReset(dealer, make);
     REQUIRE(parts.size() == 2);
     v1::Response resp;
     REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
@@ -121,16 +118,10 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
   SECTION("a packed_tensors pool's small batch arrives as one message holding the blob") {
     v1::Request make = MakeRequest("SA", 5, 3);
     make.mutable_make()->set_packed_tensors(true);
-    v1::Response made = RoundTrip(dealer, make.SerializeAsString());
-    REQUIRE(made.status().code() == v1::OK);
-    v1::Request reset = NewRequest(5);
-    reset.mutable_reset()->set_pool_id(made.make().pool_id());
-    dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
-    zmq::message_t reply;
-    REQUIRE(dealer.recv(reply).has_value());
-    CHECK(!reply.more());  // one frame: no blob after it
+    const std::vector<zmq::message_t> parts = MakeAndReset(dealer, make);
+    REQUIRE(parts.size() == 1);  // no blob after the message
     v1::Response resp;
-    REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
+    REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
     REQUIRE(resp.status().code() == v1::OK);
     const v1::Batch& b = resp.reset();
     // obs 3x5x36 floats at 0, reward 3x5 floats at 2160 (to 2220), flags from 2224, autoreset 3

@@ -13,6 +13,18 @@ using testing::MakeRequest;
 using testing::NewRequest;
 using testing::SetActions;
 
+// Whether hello lists `capability` (a hello reply carries no frames).
+bool Advertises(Service* service, const std::string& capability) {
+  v1::Request hello = NewRequest();
+  hello.mutable_hello();
+  const v1::Response hi = Call(service, hello);
+  CHECK(service->reply_frames().empty());
+  for (const std::string& c : hi.hello().capabilities()) {
+    if (c == capability) return true;
+  }
+  return false;
+}
+
 TEST_CASE("Hello reports version, capabilities and envs") {
   Service service(ServiceOptions{});
   v1::Request r = NewRequest(9);
@@ -136,13 +148,7 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
     }
     CHECK(end == blob.size());
   }
-  v1::Request hello = NewRequest();
-  hello.mutable_hello();
-  v1::Response hi = Call(&service, hello);
-  CHECK(service.reply_frames().empty());
-  bool advertised = false;
-  for (const std::string& c : hi.hello().capabilities()) advertised |= c == "packed_tensors";
-  CHECK(advertised);
+  CHECK(Advertises(&service, "packed_tensors"));
 }
 
 TEST_CASE("A tensor_frames pool sends big tensors out of band, byte for byte the inline ones") {
@@ -180,13 +186,7 @@ TEST_CASE("A tensor_frames pool sends big tensors out of band, byte for byte the
   bad.mutable_reset()->set_pool_id(999);
   CHECK(Call(&service, bad).status().code() == v1::NOT_FOUND);
   CHECK(service.reply_frames().empty());
-  v1::Request hello = NewRequest();
-  hello.mutable_hello();
-  v1::Response hi = Call(&service, hello);
-  CHECK(service.reply_frames().empty());
-  bool advertised = false;
-  for (const std::string& c : hi.hello().capabilities()) advertised |= c == "tensor_frames";
-  CHECK(advertised);
+  CHECK(Advertises(&service, "tensor_frames"));
 }
 
 TEST_CASE("Bad requests get an error naming the problem and change nothing") {
