@@ -16,13 +16,13 @@ void Service::DetachBatch() {
   if (response_.has_reset()) (void)response_.unsafe_arena_release_reset();
 }
 
-void Service::ReplyBatch(const PoolEntry& entry, bool reset, v1::Response* response) {
+void Service::ReplyBatch(const PoolEntry& entry, bool reset) {
   ClearBatchKeepingBuffers(&batch_);
   BatchToProto(entry.result, entry.pool->spec(), &batch_, entry.layout, &reply_frames_);
   if (reset) {
-    response->unsafe_arena_set_allocated_reset(&batch_);
+    response_.unsafe_arena_set_allocated_reset(&batch_);
   } else {
-    response->unsafe_arena_set_allocated_step(&batch_);
+    response_.unsafe_arena_set_allocated_step(&batch_);
   }
 }
 
@@ -165,7 +165,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
       ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
-      ReplyBatch(*entry, /*reset=*/true, response);
+      ReplyBatch(*entry, /*reset=*/true);
       return Status::Ok();
     }
     case v1::Request::kStep: {
@@ -181,7 +181,7 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
           entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
       env_steps_ += envs;
       for (uint8_t a : entry->result.active) agent_steps_ += a;
-      ReplyBatch(*entry, /*reset=*/false, response);
+      ReplyBatch(*entry, /*reset=*/false);
       return Status::Ok();
     }
     case v1::Request::kClose: {

@@ -78,8 +78,9 @@ class Service {
   // Removes a pool and returns its envs and aircraft to the caps; returns the next entry.
   std::map<uint64_t, PoolEntry>::iterator ErasePool(std::map<uint64_t, PoolEntry>::iterator it);
   void FillStats(v1::StatsResponse* out, double now_s) const;
-  // Fills batch_ and lends it to response_ as the reset or step body.
-  void ReplyBatch(const PoolEntry& entry, bool reset, v1::Response* response);
+  // Fills batch_ and lends it to response_ (the response Dispatch fills) as the reset or step
+  // body.
+  void ReplyBatch(const PoolEntry& entry, bool reset);
   // Takes batch_ back from response_, which must never free it.
   void DetachBatch();
 
