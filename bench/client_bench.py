@@ -43,7 +43,7 @@ class StepRoundTrip:
         self.actions = np.random.default_rng(0).uniform(
             -1, 1, (64,) + self.env.action_space.shape).astype(np.float32)
         self.k = 0
-        # The size of one step response (the message and its tensor frame), for the echo payload.
+        # The size of one step response (its message and any tensor frame), for the echo payload.
         request = self.env._pool.step_async(self.actions[0])
         connection = self.env._connection
         self.response_bytes = sum(len(f) for f in connection._socket.recv_multipart(copy=False))
