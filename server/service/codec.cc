@@ -35,7 +35,7 @@ class TensorPlacer {
         packed_end_ += bytes;
         out->set_frame(1);
         out->set_offset(frames_->back().offset);
-        packed_.push_back(out);
+        packed_[num_packed_++] = out;
         return;
     }
     out->set_data(data.data(), bytes);
@@ -49,19 +49,18 @@ class TensorPlacer {
       return;
     }
     std::string* blob = out->mutable_packed();
-    blob->assign(packed_end_, '\0');  // keeps the capacity: no allocation per reply
-    for (const TensorFrame& piece : *frames_) {
-      std::memcpy(blob->data() + piece.offset, piece.data, piece.size);
-    }
+    blob->resize(packed_end_);  // keeps the capacity: no allocation per reply
+    WriteFramePieces(frames_->data(), frames_->data() + frames_->size(), blob->data());
     frames_->clear();
-    for (v1::Tensor* t : packed_) t->set_frame(0);
+    for (int k = 0; k < num_packed_; ++k) packed_[k]->set_frame(0);
   }
 
  private:
   const TensorLayout layout_;
   std::vector<TensorFrame>* const frames_;
   size_t packed_end_ = 0;
-  std::vector<v1::Tensor*> packed_;
+  v1::Tensor* packed_[8];  // the tensors placed in the blob (a batch has at most 8)
+  int num_packed_ = 0;
 };
 
 void MetricsToProto(const FinishedEpisode& e, v1::EpisodeMetrics* out) {
@@ -119,6 +118,15 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
   out->set_termination(TerminationModeName(config.termination));
   for (const auto& [name, value] : ListConfigParams(config)) {
     (*out->mutable_resolved_params())[name] = value;
+  }
+}
+
+void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out) {
+  size_t written = 0;
+  for (const TensorFrame* piece = begin; piece != end; ++piece) {
+    std::memset(out + written, 0, piece->offset - written);
+    std::memcpy(out + piece->offset, piece->data, piece->size);
+    written = piece->offset + piece->size;
   }
 }
 

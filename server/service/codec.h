@@ -41,6 +41,10 @@ inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
 // Where each tensor of a kPacked batch starts: the next multiple of this many bytes.
 inline constexpr size_t kPackedAlignment = 16;
 
+// Writes the pieces [begin, end) of one frame, in offset order, into `out` (as long as the last
+// piece's end), the gaps between them zero.
+void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out);
+
 // Empties a batch for BatchToProto to refill, keeping its tensors and their buffers (Clear()
 // would free and later reallocate every one: a fifth of a small step's time).
 void ClearBatchKeepingBuffers(v1::Batch* batch);

@@ -2,7 +2,6 @@
 
 #include <chrono>
 #include <cstdio>
-#include <cstring>
 #include <vector>
 #include <zmq.hpp>
 
@@ -124,13 +123,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
         size_t last = first;  // the pieces [first, last] make one frame
         while (last + 1 < pieces.size() && pieces[last + 1].frame == pieces[first].frame) ++last;
         zmq::message_t frame(pieces[last].offset + pieces[last].size);
-        char* out = static_cast<char*>(frame.data());
-        size_t end = 0;
-        for (size_t k = first; k <= last; ++k) {
-          std::memset(out + end, 0, pieces[k].offset - end);
-          std::memcpy(out + pieces[k].offset, pieces[k].data, pieces[k].size);
-          end = pieces[k].offset + pieces[k].size;
-        }
+        WriteFramePieces(&pieces[first], &pieces[last] + 1, static_cast<char*>(frame.data()));
         first = last + 1;
         router.send(frame, first < pieces.size() ? more : zmq::send_flags::dontwait);
       }
