@@ -1,5 +1,6 @@
 #include "server/service/codec.h"
 
+#include <cassert>
 #include <cstring>
 
 namespace atcsim {
@@ -35,6 +36,7 @@ class TensorPlacer {
         packed_end_ += bytes;
         out->set_frame(1);
         out->set_offset(frames_->back().offset);
+        assert(num_packed_ < kMaxTensors);
         packed_[num_packed_++] = out;
         return;
     }
@@ -59,7 +61,8 @@ class TensorPlacer {
   const TensorLayout layout_;
   std::vector<TensorFrame>* const frames_;
   size_t packed_end_ = 0;
-  v1::Tensor* packed_[8];  // the tensors placed in the blob (a batch has at most 8)
+  static constexpr int kMaxTensors = 8;  // obs, reward, 4 flags, autoreset, state
+  v1::Tensor* packed_[kMaxTensors];      // the tensors placed in the blob
   int num_packed_ = 0;
 };
 
@@ -169,10 +172,10 @@ Status DecodeActions(const v1::Tensor& t, size_t envs, const EnvSpec& spec,
     return InvalidField("actions.dtype", v1::DType_Name(t.dtype()), "must be FLOAT32");
   }
   const int64_t want[3] = {static_cast<int64_t>(envs), spec.num_agents, spec.action_dim};
-  std::string got;
-  for (int i = 0; i < t.shape_size(); ++i) got += (i ? "," : "") + std::to_string(t.shape(i));
   if (t.shape_size() != 3 || t.shape(0) != want[0] || t.shape(1) != want[1] ||
       t.shape(2) != want[2]) {
+    std::string got;  // only for the message: the hot path builds no strings
+    for (int i = 0; i < t.shape_size(); ++i) got += (i ? "," : "") + std::to_string(t.shape(i));
     return InvalidField("actions.shape", "[" + got + "]",
                         "must be [" + std::to_string(want[0]) + "," + std::to_string(want[1]) +
                             "," + std::to_string(want[2]) + "] (envs, agents, action_dim)");
