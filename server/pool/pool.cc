@@ -162,7 +162,7 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
 
 Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
                   ThreadPool* threads, BatchResult* out) {
-  std::vector<uint32_t> ids;
+  std::vector<uint32_t>& ids = ids_;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
   const size_t n = ids.size(), a = spec().num_agents;
   const size_t per_env = a * spec().action_dim;
@@ -183,7 +183,8 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   }
   // Autoreset scenarios are generated up front too: a generator failure must not leave the
   // batch half stepped.
-  std::vector<size_t> resetting;
+  std::vector<size_t>& resetting = resetting_;
+  resetting.clear();
   for (size_t b = 0; b < n; ++b) {
     if (envs_[ids[b]]->episode_over()) resetting.push_back(b);
   }
@@ -196,8 +197,10 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   for (size_t r : resetting) TakeNextSeed(ids[r]);
 
   PrepareOutput(ids, out);
-  std::vector<uint8_t> finished(n, 0);
-  std::vector<EpisodeMetrics> closed(n);  // the episode an autoreset closes
+  std::vector<uint8_t>& finished = finished_;
+  finished.assign(n, 0);
+  std::vector<EpisodeMetrics>& closed = closed_;  // the episode an autoreset closes
+  if (closed.size() < n) closed.resize(n);
   threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
     for (int b = begin; b < end; ++b) {
       Env& env = *envs_[ids[b]];

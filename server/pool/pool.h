@@ -87,8 +87,13 @@ class Pool {
   std::vector<std::unique_ptr<Env>> envs_;
   std::vector<uint64_t> next_seeds_;  // seed of each env's next automatic episode
   bool with_state_;
-  std::vector<Scenario> scenarios_;  // scratch: pre-generated scenarios
-  std::vector<Status> statuses_;     // scratch: per-env results
+  // Scratch of Reset and Step, kept so that a steady stream of steps allocates nothing.
+  std::vector<Scenario> scenarios_;     // pre-generated scenarios
+  std::vector<Status> statuses_;        // per-env results
+  std::vector<uint32_t> ids_;           // the env ids a step resolved
+  std::vector<size_t> resetting_;       // batch positions an autoreset restarts
+  std::vector<uint8_t> finished_;       // batch positions whose episode the step ended
+  std::vector<EpisodeMetrics> closed_;  // the episode an autoreset closes, by position
 };
 
 }  // namespace atcsim

@@ -19,7 +19,7 @@ ThreadPool::~ThreadPool() {
   for (std::thread& t : workers_) t.join();
 }
 
-void ThreadPool::ParallelFor(int n, int min_chunk, const std::function<void(int, int)>& fn) {
+void ThreadPool::ParallelFor(int n, int min_chunk, ChunkFn fn) {
   if (n <= 0) return;
   const int threads = std::max(1, std::min(num_threads(), n / std::max(1, min_chunk)));
   if (threads == 1) {
@@ -48,7 +48,7 @@ void ThreadPool::WorkerLoop(int worker) {
   long seen = 0;
   for (;;) {
     std::pair<int, int> chunk;
-    const std::function<void(int, int)>* job;
+    const ChunkFn* job;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       start_.wait(lock, [&] { return stop_ || generation_ != seen; });

@@ -4,12 +4,32 @@
 #define ATCSIM_SERVER_POOL_THREAD_POOL_H_
 
 #include <condition_variable>
-#include <functional>
 #include <mutex>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 namespace atcsim {
+
+// A non-owning reference to a callable fn(begin, end), valid while the callable lives. Stands in
+// for std::function, which heap-allocates a closure of more than two pointers on every call.
+class ChunkFn {
+ public:
+  // Refers to `fn` (a lambda passed straight to ParallelFor lives until it returns).
+  template <typename F, typename = std::enable_if_t<!std::is_same_v<std::decay_t<F>, ChunkFn>>>
+  ChunkFn(F&& fn)  // NOLINT(google-explicit-constructor): called with lambdas
+      : callable_(const_cast<void*>(static_cast<const void*>(&fn))),
+        call_([](void* callable, int begin, int end) {
+          (*static_cast<std::remove_reference_t<F>*>(callable))(begin, end);
+        }) {}
+
+  // Calls the callable on [begin, end).
+  void operator()(int begin, int end) const { call_(callable_, begin, end); }
+
+ private:
+  void* callable_;
+  void (*call_)(void*, int, int);
+};
 
 // Runs chunks of index ranges on its threads. Not re-entrant: one ParallelFor at a time.
 class ThreadPool {
@@ -26,7 +46,7 @@ class ThreadPool {
 
   // Calls fn(begin, end) on disjoint chunks covering [0, n) and returns when all are done.
   // Ranges smaller than min_chunk per thread run on fewer threads.
-  void ParallelFor(int n, int min_chunk, const std::function<void(int, int)>& fn);
+  void ParallelFor(int n, int min_chunk, ChunkFn fn);
 
  private:
   void WorkerLoop(int worker);
@@ -34,7 +54,7 @@ class ThreadPool {
   std::vector<std::thread> workers_;
   std::mutex mutex_;
   std::condition_variable start_, done_;
-  const std::function<void(int, int)>* job_ = nullptr;
+  const ChunkFn* job_ = nullptr;
   std::vector<std::pair<int, int>> chunks_;  // chunk w + 1 belongs to worker w
   int pending_ = 0;
   long generation_ = 0;

@@ -2,6 +2,7 @@
 
 #include <cassert>
 #include <cstring>
+#include <initializer_list>
 
 namespace atcsim {
 namespace {
@@ -16,7 +17,7 @@ class TensorPlacer {
       : layout_(layout), frames_(frames) {}
 
   template <typename T>
-  void Fill(v1::DType dtype, const std::vector<int64_t>& shape, const std::vector<T>& data,
+  void Fill(v1::DType dtype, std::initializer_list<int64_t> shape, const std::vector<T>& data,
             v1::Tensor* out) {
     out->set_dtype(dtype);
     out->clear_shape();
@@ -40,7 +41,8 @@ class TensorPlacer {
         packed_[num_packed_++] = out;
         return;
     }
-    out->set_data(data.data(), bytes);
+    // Not set_data(ptr, size), which builds a temporary std::string: an allocation per tensor.
+    out->mutable_data()->assign(reinterpret_cast<const char*>(data.data()), bytes);
   }
 
   // A packed blob under kTensorFrameMinBytes goes into Batch.packed instead of frame 1: a frame

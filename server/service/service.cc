@@ -6,8 +6,22 @@
 
 namespace atcsim {
 
+namespace {
+
+google::protobuf::ArenaOptions RequestArenaOptions(char* block, size_t size) {
+  google::protobuf::ArenaOptions options;
+  options.initial_block = block;
+  options.initial_block_size = size;
+  return options;
+}
+
+}  // namespace
+
 Service::Service(const ServiceOptions& options)
-    : options_(options), threads_(std::max(1, options.threads)) {}
+    : options_(options),
+      threads_(std::max(1, options.threads)),
+      request_block_(new char[kRequestArenaBytes]),
+      request_arena_(RequestArenaOptions(request_block_.get(), kRequestArenaBytes)) {}
 
 Service::~Service() { DetachBatch(); }
 
@@ -47,7 +61,8 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
                                                       " bytes is over the limit of " +
                                                       std::to_string(options_.max_request_bytes)));
   }
-  v1::Request& request = request_;
+  request_arena_.Reset();  // the last request's messages go; the first block stays
+  v1::Request& request = *google::protobuf::Arena::CreateMessage<v1::Request>(&request_arena_);
   if (size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
       !request.ParseFromArray(data, static_cast<int>(size))) {
     return ErrorResponse(
@@ -62,7 +77,10 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
   }
   reply_frames_.clear();
   DetachBatch();
-  response_.Clear();
+  // Not Clear(), which frees the status and its message string only to make them again below.
+  // Every field of Response is reset here: a new one must be added.
+  response_.clear_body();
+  response_.mutable_status()->Clear();
   response_.set_request_id(request.request_id());
   Status status = Dispatch(client, request, now_s, &response_);
   if (!status.ok()) return ErrorResponse(request.request_id(), status);

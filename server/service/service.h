@@ -3,6 +3,8 @@
 #ifndef ATCSIM_SERVER_SERVICE_SERVICE_H_
 #define ATCSIM_SERVER_SERVICE_SERVICE_H_
 
+#include <google/protobuf/arena.h>
+
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -93,8 +95,11 @@ class Service {
   double start_s_ = -1;
   // Reused across requests. Clear() frees oneof bodies and submessages, so batch replies are
   // built in batch_, which keeps its tensors' buffers: steady-state stepping does not allocate
-  // (and page-fault) a fresh multi-100 KB response each time.
-  v1::Request request_;
+  // (and page-fault) a fresh multi-100 KB response each time. Requests are parsed into an arena
+  // reset before each one; its first block is kept, so a request's messages take no malloc.
+  static constexpr size_t kRequestArenaBytes = 64 << 10;
+  std::unique_ptr<char[]> request_block_;
+  google::protobuf::Arena request_arena_;
   v1::Response response_;
   v1::Batch batch_;  // the body of every reset and step reply, lent to response_
   std::string serialized_;

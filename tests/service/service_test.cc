@@ -1,9 +1,29 @@
 #include "server/service/service.h"
 
 #include <catch2/catch.hpp>
+#include <cstdlib>
 #include <cstring>
+#include <new>
 
 #include "tests/service/service_test_util.h"
+
+// Counts this thread's heap allocations while g_count_allocations is set (the replaceable global
+// operator new; protobuf, the standard containers and strings all allocate through it).
+namespace {
+thread_local bool g_count_allocations = false;
+thread_local long g_allocations = 0;
+}  // namespace
+
+void* operator new(std::size_t size) {
+  if (g_count_allocations) ++g_allocations;
+  if (void* p = std::malloc(size ? size : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) { return ::operator new(size); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace atcsim {
 namespace {
@@ -149,6 +169,42 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
     CHECK(end == blob.size());
   }
   CHECK(Advertises(&service, "packed_tensors"));
+}
+
+TEST_CASE("A steady stream of steps allocates only the parsed request's actions string") {
+  // 16 envs x 20 aircraft: tensor_frames sends the observations in a frame, packed everything.
+  const int layout = GENERATE(0, 1, 2);  // inline, tensor_frames, packed_tensors
+  Service service(ServiceOptions{});
+  v1::Request make = MakeRequest("SA", 20, 16);
+  make.mutable_make()->set_tensor_frames(layout == 1);
+  make.mutable_make()->set_packed_tensors(layout == 2);
+  const v1::Response made = Call(&service, make);
+  REQUIRE(made.status().code() == v1::OK);
+  v1::Request reset = NewRequest();
+  reset.mutable_reset()->set_pool_id(made.make().pool_id());
+  REQUIRE(Call(&service, reset).status().code() == v1::OK);
+  v1::Request step = NewRequest();
+  step.mutable_step()->set_pool_id(made.make().pool_id());
+  SetActions(step.mutable_step()->mutable_actions(), 16, made.make().spec().num_agents(),
+             made.make().spec().action_dim(), 0.0f);
+  const std::string bytes = step.SerializeAsString();
+  int counted = 0;
+  for (int k = 0; k < 40; ++k) {
+    g_allocations = 0;
+    g_count_allocations = k >= 5;  // the first steps grow the kept buffers
+    const std::string& reply = service.Handle("client-a", bytes.data(), bytes.size(), 0);
+    g_count_allocations = false;
+    v1::Response response;
+    REQUIRE(response.ParseFromString(reply));
+    REQUIRE(response.status().code() == v1::OK);
+    bool autoreset = false;  // a finished episode's metrics and next scenario do allocate
+    for (char c : response.step().autoreset().data()) autoreset |= c != 0;
+    if (k < 5 || autoreset || response.step().episodes_size() > 0) continue;
+    INFO("step " << k << ", layout " << layout);
+    CHECK(g_allocations <= 1);
+    ++counted;
+  }
+  CHECK(counted >= 20);
 }
 
 TEST_CASE("A tensor_frames pool sends big tensors out of band, byte for byte the inline ones") {
