@@ -4,7 +4,8 @@
    ZeroMQ echo of a payload of the same size as the step response between the same pyzmq client
    and a trivial C++ echo server (atcsim-echo); with the server sleeping between requests (the
    default) and busy-polling for the next one (--spin-us), and with the client sleeping in recv
-   or spinning;
+   or spinning; beside two floors on the same socket: prebuilt request bytes with the reply left
+   undecoded (the server and the transport), and only parsed and viewed (any Python client);
 2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
    256 envs per request (one request at a time, and two in flight);
 3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run).
@@ -14,6 +15,7 @@ Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--ite
 """
 
 import argparse
+import itertools
 import pathlib
 import re
 import subprocess
@@ -24,6 +26,7 @@ import zmq
 
 import atcsim
 from atcsim import LocalServer
+from atcsim._proto import pb
 
 BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
 
@@ -59,6 +62,36 @@ class StepRoundTrip:
 
     def close(self):
         self.env.close()
+
+
+class BareRoundTrip:
+    """The floor under StepRoundTrip: the same pool's step as prebuilt request bytes on the same
+    socket, and the reply either left undecoded (what the server and the transport cost) or only
+    parsed and viewed as the packed arrays (what any Python client pays), no bookkeeping."""
+
+    def __init__(self, step: StepRoundTrip, decode: bool):
+        pool = step.env._pool
+        self.socket = step.env._connection._socket
+        self.encoder = pool._step_encoder
+        self.actions = [a.tobytes() for a in step.actions]
+        self.layout = pool._packed_layouts[1] if decode else None
+        self.ids = itertools.count(1 << 40)  # apart from the connection's own request ids
+
+    def run(self, count, samples):
+        socket, encoder, layout = self.socket, self.encoder, self.layout
+        for k in range(count):
+            t0 = time.perf_counter_ns()
+            socket.send(encoder.encode(next(self.ids), self.actions[k % 64]))
+            frame = socket.recv(copy=False)
+            if layout is not None:
+                response = pb.Response()
+                response.ParseFromString(frame.buffer)
+                record = np.ndarray((), layout.dtype, response.step.packed)
+                _ = [record[name] for name in layout.NAMES[:7]]
+            samples.append(time.perf_counter_ns() - t0)
+
+    def close(self):
+        pass
 
 
 class EchoRoundTrip:
@@ -171,19 +204,28 @@ def main():
             steps = [StepRoundTrip(server.endpoint, client_spin),
                      StepRoundTrip(spinning.endpoint, client_spin)]
             echo_rt = EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
+            # The floors (sleeping client only: they do not spin).
+            floors = ([] if client_spin else
+                      [BareRoundTrip(steps[0], decode=False), BareRoundTrip(steps[0], decode=True)])
             try:
-                step_plain, step_spin, raw = interleaved(steps + [echo_rt], args.iterations)
+                step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
+                                                                 args.iterations)
             finally:
                 for runner in steps + [echo_rt]:
                     runner.close()
             raw_med, raw_p99 = percentiles(raw)
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
-            for label, samples in (("server sleeps", step_plain),
-                                   (f"server spins {args.server_spin_us} us", step_spin)):
+            rows = [("step, server sleeps", step_plain),
+                    (f"step, server spins {args.server_spin_us} us", step_spin)]
+            if floor:
+                rows += [("  floor: bytes, no decode", floor[0]),
+                         ("  floor: parse + views", floor[1])]
+            for label, samples in rows:
                 med, p99 = percentiles(samples)
-                print(f"  {'step, ' + label:<26} median {med:7.1f} us   p99 {p99:7.1f} us   "
-                      f"ratio {med / raw_med:4.2f}x / {p99 / raw_p99:4.2f}x (target <= 1.3x)")
+                target = "" if "floor" in label else " (target <= 1.3x)"
+                print(f"  {label:<26} median {med:7.1f} us   p99 {p99:7.1f} us   "
+                      f"ratio {med / raw_med:4.2f}x / {p99 / raw_p99:4.2f}x{target}")
         core = core_speed(1.0)
         print(f"\nbatched throughput to Python, SA M=20 N=4, server --threads {args.threads} "
               "(agent-steps/s):")
