@@ -197,9 +197,9 @@ TEST_CASE("A steady stream of steps allocates only the parsed request's actions 
     v1::Response response;
     REQUIRE(response.ParseFromString(reply));
     REQUIRE(response.status().code() == v1::OK);
-    bool autoreset = false;  // a finished episode's metrics and next scenario do allocate
-    for (char c : response.step().autoreset().data()) autoreset |= c != 0;
-    if (k < 5 || autoreset || response.step().episodes_size() > 0) continue;
+    // A finished episode's metrics and an autoreset's scenario do allocate; every such step
+    // carries episode metrics (an autoreset those of the episode it closes).
+    if (k < 5 || response.step().episodes_size() > 0) continue;
     INFO("step " << k << ", layout " << layout);
     CHECK(g_allocations <= 1);
     ++counted;
