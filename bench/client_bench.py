@@ -87,7 +87,7 @@ class BareRoundTrip:
                 response = pb.Response()
                 response.ParseFromString(frame.buffer)
                 record = np.ndarray((), layout.dtype, response.step.packed)
-                _ = [record[name] for name in layout.NAMES[:7]]
+                _ = [record[name] for name in layout.dtype.names]
             samples.append(time.perf_counter_ns() - t0)
 
     def close(self):
