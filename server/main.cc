@@ -4,6 +4,8 @@
 #include <csignal>
 #include <cstdio>
 #include <iostream>
+#include <limits>
+#include <string>
 
 #include "server/service/server.h"
 #include "server/tools/flags.h"
@@ -57,10 +59,32 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  if (threads < 1 || threads > 1024 || max_envs < 1 || max_total < 1 || max_aircraft < 2 ||
-      max_pools < 1 || max_bytes < 1024 || !(idle > 0) || spin_us < 0 || spin_us > 1000000) {
-    std::cerr << "atcsim-server: --threads must be in [1, 1024], caps >= 1, --max-aircraft >= 2, "
-                 "--max-request-bytes >= 1024, --idle-timeout-s > 0, --spin-us in [0, 1000000]\n";
+  // Each out-of-range flag is named with its value and its range, the first one found.
+  struct Range {
+    const char* flag;
+    double value, min, max;
+  };
+  const double kNoMax = std::numeric_limits<double>::infinity();
+  const double kU32 = std::numeric_limits<uint32_t>::max();  // caps stored as uint32_t
+  for (const Range& r : {Range{"threads", double(threads), 1, 1024},
+                         Range{"max-envs-per-pool", double(max_envs), 1, kU32},
+                         Range{"max-total-envs", double(max_total), 1, kNoMax},
+                         Range{"max-aircraft", double(max_aircraft), 2, kU32},
+                         Range{"max-pools-per-client", double(max_pools), 1, kU32},
+                         Range{"max-request-bytes", double(max_bytes), 1024, kNoMax},
+                         Range{"spin-us", double(spin_us), 0, 1000000}}) {
+    if (r.value < r.min || r.value > r.max) {
+      const auto text = [](double v) { return std::to_string(static_cast<long long>(v)); };
+      const std::string range =
+          r.max == kNoMax ? ">= " + text(r.min) : "in [" + text(r.min) + ", " + text(r.max) + "]";
+      std::cerr << "atcsim-server: --" << r.flag << "=" << flags.Get(r.flag) << ": must be "
+                << range << "\n";
+      return 2;
+    }
+  }
+  if (!(idle > 0)) {
+    std::cerr << "atcsim-server: --idle-timeout-s=" << flags.Get("idle-timeout-s")
+              << ": must be > 0\n";
     return 2;
   }
   options.threads = static_cast<int>(threads);

@@ -178,8 +178,15 @@ def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(smal
         assert good.call("hello", pb.HelloRequest()).protocol_version == 1
 
 
-@pytest.mark.parametrize("flag", [["--spin-us", "-1"], ["--spin-us", "lots"], ["--threads", "0"]])
-def test_bad_server_flags_exit_2_naming_the_flag(flag):
+@pytest.mark.parametrize("flag, says", [
+    (["--spin-us", "-1"], "--spin-us=-1: must be in [0, 1000000]"),
+    (["--spin-us", "lots"], "--spin-us"),
+    (["--threads", "0"], "--threads=0: must be in [1, 1024]"),
+    (["--max-aircraft", "1"], "--max-aircraft=1: must be in [2, 4294967295]"),
+    (["--max-request-bytes", "10"], "--max-request-bytes=10: must be >= 1024"),
+    (["--idle-timeout-s", "0"], "--idle-timeout-s=0: must be > 0"),
+])
+def test_bad_server_flags_exit_2_naming_the_flag(flag, says):
     import subprocess
 
     from conftest import SERVER_BIN
@@ -187,4 +194,6 @@ def test_bad_server_flags_exit_2_naming_the_flag(flag):
     out = subprocess.run([SERVER_BIN, "--bind", "tcp://127.0.0.1:0", *flag],
                          capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
-    assert flag[0] in out.stderr
+    assert says in out.stderr
+    # Only the wrong flag is named, not every flag the server checks.
+    assert out.stderr.count("--") == 1, out.stderr
