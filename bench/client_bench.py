@@ -7,8 +7,11 @@
    or spinning; beside two floors on the same socket: prebuilt request bytes with the reply left
    undecoded (the server and the transport), and only parsed and viewed (any Python client);
 2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
-   256 envs per request (one request at a time, and two in flight);
-3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run).
+   256 envs per request (one request at a time, and two in flight), from a server with one
+   worker thread and from one with two;
+3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run);
+4. the server's own time per request from its stats (handle_s, send_s), beside each figure:
+   what of a round trip was the server's, and whether it bounds the throughput.
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
                                              [--server-spin-us 200]
@@ -27,6 +30,7 @@ import zmq
 import atcsim
 from atcsim import LocalServer
 from atcsim._proto import pb
+from atcsim.connection import Connection
 
 BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
 
@@ -124,6 +128,33 @@ class EchoRoundTrip:
         self.sock.close()
 
 
+class ServerClock:
+    """The server's own account of its time (StatsResponse.handle_s and send_s) over a stretch
+    of requests, read on a connection of its own: what of a round trip the server spent."""
+
+    def __init__(self, endpoint):
+        self.connection = Connection(endpoint)
+        self.start = self.read()
+
+    def read(self):
+        s = self.connection.call("stats", pb.StatsRequest())
+        return s.requests, s.handle_s, s.send_s
+
+    def per_request_us(self):
+        """Mean handle and send microseconds per request since construction (or the last call);
+        the stats requests themselves are left out."""
+        end = self.read()
+        # The closing stats request is counted in `requests` but not yet in the times; the
+        # opening one is in both, at a few microseconds.
+        n = max(1, end[0] - self.start[0] - 2)
+        handle, send = ((end[k] - self.start[k]) / n * 1e6 for k in (1, 2))
+        self.start = self.read()
+        return handle, send
+
+    def close(self):
+        self.connection.close()
+
+
 def interleaved(runners, iterations, block=250):
     """Round trips of every runner in alternating blocks, so a shared VM's drift over the run
     reaches each alike; the first block of each is warm-up and dropped."""
@@ -139,7 +170,8 @@ def interleaved(runners, iterations, block=250):
 def throughput(endpoint, num_envs, seconds, pipelined):
     """Agent-steps per second with ``num_envs`` envs per request: one request at a time, or
     (pipelined) two in flight over a pool of twice as many envs, the second half stepping while
-    the learner takes in the first (what step_async/step_wait are for)."""
+    the learner takes in the first (what step_async/step_wait are for); with the server's own
+    microseconds per request and the share of the time it was busy."""
     pool_envs = 2 * num_envs if pipelined else num_envs
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, pool_envs,
                             endpoint=endpoint, seed=2)
@@ -149,6 +181,7 @@ def throughput(endpoint, num_envs, seconds, pipelined):
     half = num_envs
     first, second = list(range(half)), list(range(half, pool_envs))
     agent_steps, k = 0, 0
+    clock = ServerClock(endpoint)
     t0 = time.perf_counter()
     if pipelined:
         pending = env.step_async(actions[0][:half], first)
@@ -167,8 +200,13 @@ def throughput(endpoint, num_envs, seconds, pipelined):
             agent_steps += int(info["active"].sum())
             k += 1
     elapsed = time.perf_counter() - t0
+    handle, send = clock.per_request_us()
+    clock.close()
+    requests = 2 * k + 1 if pipelined else k
     env.close()
-    return agent_steps / elapsed
+    # The share of the wall time the server was busy: near 1, the server bounds the figure.
+    busy = (handle + send) * 1e-6 * requests / elapsed
+    return agent_steps / elapsed, handle + send, busy
 
 
 def core_speed(seconds):
@@ -182,7 +220,9 @@ def core_speed(seconds):
 def main():
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=1, help="server worker threads")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="server worker threads for the round trips (the throughput table "
+                             "runs 1 and 2)")
     parser.add_argument("--seconds", type=float, default=2.0, help="per throughput cell")
     parser.add_argument("--iterations", type=int, default=5000, help="round trips per figure")
     parser.add_argument("--server-spin-us", type=int, default=200,
@@ -207,11 +247,13 @@ def main():
             # The floors (sleeping client only: they do not spin).
             floors = ([] if client_spin else
                       [BareRoundTrip(steps[0], decode=False), BareRoundTrip(steps[0], decode=True)])
+            clocks = [ServerClock(server.endpoint), ServerClock(spinning.endpoint)]
             try:
                 step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
                                                                  args.iterations)
+                server_us = [clock.per_request_us() for clock in clocks]
             finally:
-                for runner in steps + [echo_rt]:
+                for runner in steps + [echo_rt] + clocks:
                     runner.close()
             raw_med, raw_p99 = percentiles(raw)
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
@@ -226,16 +268,33 @@ def main():
                 target = "" if "floor" in label else " (target <= 1.3x)"
                 print(f"  {label:<26} median {med:7.1f} us   p99 {p99:7.1f} us   "
                       f"ratio {med / raw_med:4.2f}x / {p99 / raw_p99:4.2f}x{target}")
+            for label, (handle, send) in zip(("sleeping", "spinning"), server_us):
+                print(f"  {label} server's own time per step (its stats, mean): handle "
+                      f"{handle:5.1f} us + send {send:5.1f} us")
         core = core_speed(1.0)
-        print(f"\nbatched throughput to Python, SA M=20 N=4, server --threads {args.threads} "
-              "(agent-steps/s):")
-        print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
-        print(f"  {'envs/request':>12} {'sync':>10} {'2 in flight':>12} {'best/core':>10}")
-        for n in (1, 16, 64, 256):
-            sync = throughput(server.endpoint, n, args.seconds, pipelined=False)
-            piped = throughput(server.endpoint, n, args.seconds, pipelined=True)
-            best = max(sync, piped)
-            print(f"  {n:>12} {sync / 1e6:9.2f}M {piped / 1e6:11.2f}M {best / core:9.2f}x")
+        # A server per thread count: a second worker pays on some machines (its half of a big
+        # batch fits its own core's cache) and not on others.
+        servers = {t: server if t == args.threads else
+                   LocalServer(bind="tcp://127.0.0.1:0", threads=t, binary=binary) for t in (1, 2)}
+        try:
+            print("\nbatched throughput to Python, SA M=20 N=4 (agent-steps/s; server us/request "
+                  "from its stats, and the share of the wall time it was busy):")
+            print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
+            print(f"  {'envs/request':>12} {'threads':>7} {'sync':>8} {'2 in flight':>12} "
+                  f"{'best/core':>10}   server us (busy): sync, 2 in flight")
+            for n in (1, 16, 64, 256):
+                for threads, endpoint_server in servers.items():
+                    endpoint = endpoint_server.endpoint
+                    sync, sync_us, sync_busy = throughput(endpoint, n, args.seconds, False)
+                    piped, piped_us, piped_busy = throughput(endpoint, n, args.seconds, True)
+                    best = max(sync, piped)
+                    print(f"  {n:>12} {threads:>7} {sync / 1e6:7.2f}M {piped / 1e6:11.2f}M "
+                          f"{best / core:9.2f}x   {sync_us:7.1f} ({sync_busy:4.0%}), "
+                          f"{piped_us:7.1f} ({piped_busy:4.0%})")
+        finally:
+            for extra in servers.values():
+                if extra is not server:
+                    extra.stop()
     finally:
         server.stop()
         spinning.stop()

@@ -112,6 +112,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
     } else {
       reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now);
     }
+    const double send_start = NowSeconds();
     try {
       // The pieces point into the pool's result, which the next Handle may overwrite: each is
       // copied into its frame's message here, before anything else runs.
@@ -131,6 +132,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),
                    e.what());
     }
+    service_.AddSendSeconds(NowSeconds() - send_start);
   }
 }
 

@@ -1,5 +1,6 @@
 #include "server/service/service.h"
 
+#include <chrono>
 #include <limits>
 
 #include "server/service/codec.h"
@@ -14,6 +15,19 @@ google::protobuf::ArenaOptions RequestArenaOptions(char* block, size_t size) {
   options.initial_block_size = size;
   return options;
 }
+
+// Adds the seconds from its construction to its destruction to a total: every return of
+// Service::Handle is timed, errors included.
+class ScopedSeconds {
+ public:
+  explicit ScopedSeconds(double* total) : total_(total), start_(Clock::now()) {}
+  ~ScopedSeconds() { *total_ += std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  double* total_;
+  Clock::time_point start_;
+};
 
 }  // namespace
 
@@ -53,6 +67,7 @@ const std::string& Service::ErrorResponse(uint64_t request_id, const Status& sta
 
 const std::string& Service::Handle(const std::string& client, const void* data, size_t size,
                                    double now_s) {
+  const ScopedSeconds timer(&handle_s_);
   if (start_s_ < 0) start_s_ = now_s;
   ++requests_;
   if (size > options_.max_request_bytes) {
@@ -252,6 +267,8 @@ void Service::FillStats(v1::StatsResponse* out, double now_s) const {
   out->set_pools_reclaimed(reclaimed_);
   out->set_uptime_s(start_s_ < 0 ? 0 : now_s - start_s_);
   out->set_threads(threads_.num_threads());
+  out->set_handle_s(handle_s_);  // up to the start of this request
+  out->set_send_s(send_s_);
 }
 
 }  // namespace atcsim

@@ -55,6 +55,9 @@ class Service {
   // was a batch of a tensor_frames or packed_tensors pool); valid until the next call.
   const std::vector<TensorFrame>& reply_frames() const { return reply_frames_; }
 
+  // Adds time the caller spent sending a reply to the stats' send_s.
+  void AddSendSeconds(double seconds) { send_s_ += seconds; }
+
   // Closes pools not used for longer than the idle timeout; returns how many.
   int ReclaimIdle(double now_s);
 
@@ -93,6 +96,7 @@ class Service {
   uint64_t total_envs_ = 0, total_aircraft_ = 0;
   uint64_t requests_ = 0, errors_ = 0, env_steps_ = 0, agent_steps_ = 0, reclaimed_ = 0;
   double start_s_ = -1;
+  double handle_s_ = 0, send_s_ = 0;  // StatsResponse.handle_s / send_s
   // Reused across requests. Clear() frees oneof bodies and submessages, so batch replies are
   // built in batch_, which keeps its tensors' buffers: steady-state stepping does not allocate
   // (and page-fault) a fresh multi-100 KB response each time. Requests are parsed into an arena

@@ -133,6 +133,16 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
     REQUIRE(b.packed().size() == 2291);
     for (size_t k = 2220; k < 2224; ++k) CHECK(b.packed()[k] == 0);  // the gap after reward
   }
+  SECTION("stats count the time spent sending replies") {
+    v1::Request stats = NewRequest(8);
+    stats.mutable_stats();
+    const v1::StatsResponse before = RoundTrip(dealer, stats.SerializeAsString()).stats();
+    CHECK(before.send_s() == 0);  // the first reply is still being sent when stats are read
+    const v1::StatsResponse after = RoundTrip(dealer, stats.SerializeAsString()).stats();
+    CHECK(after.send_s() > 0);
+    CHECK(after.handle_s() > 0);
+    CHECK(after.send_s() + after.handle_s() <= after.uptime_s());
+  }
   SECTION("pipelined requests come back with their ids") {
     for (uint64_t id = 10; id < 20; ++id) {
       v1::Request r = NewRequest(id);

@@ -1,6 +1,7 @@
 #include "server/service/service.h"
 
 #include <catch2/catch.hpp>
+#include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <new>
@@ -94,6 +95,42 @@ TEST_CASE("Make, reset, step and close a pool") {
   CHECK(Call(&service, close).status().code() == v1::OK);
   CHECK(service.num_pools() == 0);
   CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
+}
+
+TEST_CASE("Stats say how long requests took to handle and replies to send") {
+  Service service(ServiceOptions{});
+  v1::Request stats = NewRequest();
+  stats.mutable_stats();
+  const auto seconds_since = [](std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  const v1::StatsResponse first = Call(&service, stats).stats();
+  CHECK(first.handle_s() == 0);  // up to the start of the stats request itself
+  CHECK(first.send_s() == 0);
+  const v1::Response made = Call(&service, MakeRequest("SA", 10, 4));
+  REQUIRE(made.status().code() == v1::OK);
+  const uint64_t pool = made.make().pool_id();
+  v1::Request reset = NewRequest();
+  reset.mutable_reset()->set_pool_id(pool);
+  REQUIRE(Call(&service, reset).status().code() == v1::OK);
+  v1::Request step = NewRequest();
+  step.mutable_step()->set_pool_id(pool);
+  SetActions(step.mutable_step()->mutable_actions(), 4, 10, 2, 0.0f);
+  for (int k = 0; k < 20; ++k) REQUIRE(Call(&service, step).status().code() == v1::OK);
+  v1::Request bad = NewRequest();
+  bad.mutable_step()->set_pool_id(pool + 100);
+  CHECK(Call(&service, bad).status().code() == v1::NOT_FOUND);
+  const v1::StatsResponse second = Call(&service, stats).stats();
+  const double wall = seconds_since(t0);
+  CHECK(second.handle_s() > 0);
+  CHECK(second.handle_s() <= wall);  // the handler's own clock, inside this test's
+  CHECK(second.send_s() == 0);       // only a server's socket loop sends
+  service.AddSendSeconds(0.25);
+  service.AddSendSeconds(0.5);
+  const v1::StatsResponse third = Call(&service, stats).stats();
+  CHECK(third.send_s() == 0.75);
+  CHECK(third.handle_s() > second.handle_s());  // the stats request before it counts too
 }
 
 TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte the inline ones") {
