@@ -5,7 +5,9 @@
    and a trivial C++ echo server (atcsim-echo); with the server sleeping between requests (the
    default) and busy-polling for the next one (--spin-us), and with the client sleeping in recv
    or spinning; beside two floors on the same socket: prebuilt request bytes with the reply left
-   undecoded (the server and the transport), and only parsed and viewed (any Python client);
+   undecoded (the server and the transport), and only parsed and viewed (any Python client); and
+   an echo whose server spins as long as a step's handling takes (what the server's work alone
+   costs a round trip on this machine);
 2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
    256 envs per request (one request at a time, and two in flight), from a server with one
    worker thread and from one with two;
@@ -244,17 +246,33 @@ def main():
             steps = [StepRoundTrip(server.endpoint, client_spin),
                      StepRoundTrip(spinning.endpoint, client_spin)]
             echo_rt = EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
-            # The floors (sleeping client only: they do not spin).
-            floors = ([] if client_spin else
-                      [BareRoundTrip(steps[0], decode=False), BareRoundTrip(steps[0], decode=True)])
+            # The floors (sleeping client only: they do not spin), and an echo whose server spins
+            # as long as the step's server handles a step (measured here first): what any server
+            # doing that much work would pay on this machine, sending no more than the echo.
+            floors, busy_echo = [], None
+            if not client_spin:
+                warm = ServerClock(server.endpoint)
+                steps[0].run(500, [])
+                handle_us = warm.per_request_us()[0]
+                warm.close()
+                busy_echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*",
+                                              f"{handle_us:.1f}"], stdout=subprocess.PIPE,
+                                             text=True)
+                busy_endpoint = busy_echo.stdout.readline().split("endpoint=")[1].strip()
+                floors = [BareRoundTrip(steps[0], decode=False),
+                          BareRoundTrip(steps[0], decode=True),
+                          EchoRoundTrip(busy_endpoint, steps[0].response_bytes, 0.0)]
             clocks = [ServerClock(server.endpoint), ServerClock(spinning.endpoint)]
             try:
                 step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
                                                                  args.iterations)
                 server_us = [clock.per_request_us() for clock in clocks]
             finally:
-                for runner in steps + [echo_rt] + clocks:
+                for runner in steps + [echo_rt] + clocks + floors:
                     runner.close()
+                if busy_echo is not None:
+                    busy_echo.terminate()
+                    busy_echo.wait()
             raw_med, raw_p99 = percentiles(raw)
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
@@ -262,10 +280,11 @@ def main():
                     (f"step, server spins {args.server_spin_us} us", step_spin)]
             if floor:
                 rows += [("  floor: bytes, no decode", floor[0]),
-                         ("  floor: parse + views", floor[1])]
+                         ("  floor: parse + views", floor[1]),
+                         (f"  echo, server busy {handle_us:.0f} us", floor[2])]
             for label, samples in rows:
                 med, p99 = percentiles(samples)
-                target = "" if "floor" in label else " (target <= 1.3x)"
+                target = "" if label.startswith("  ") else " (target <= 1.3x)"
                 print(f"  {label:<26} median {med:7.1f} us   p99 {p99:7.1f} us   "
                       f"ratio {med / raw_med:4.2f}x / {p99 / raw_p99:4.2f}x{target}")
             for label, (handle, send) in zip(("sleeping", "spinning"), server_us):

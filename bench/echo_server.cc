@@ -1,11 +1,17 @@
 // atcsim-echo: a ROUTER that sends every message straight back. The client benchmark measures
 // the raw ZeroMQ round trip against it to see what the protocol and the simulation add.
+// Usage: atcsim-echo [ENDPOINT [BUSY_US]]; BUSY_US > 0 spins that long before each echo, a server
+// that works as long as a step does but sends nothing more than the echo.
+#include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <zmq.hpp>
 
 int main(int argc, char** argv) {
   std::string endpoint = argc > 1 ? argv[1] : "tcp://127.0.0.1:*";
+  const auto busy = std::chrono::nanoseconds(
+      static_cast<long long>((argc > 2 ? std::atof(argv[2]) : 0.0) * 1000));
   zmq::context_t context(1);
   zmq::socket_t router(context, zmq::socket_type::router);
   router.set(zmq::sockopt::linger, 0);
@@ -21,6 +27,11 @@ int main(int argc, char** argv) {
       zmq::message_t extra;
       (void)router.recv(extra);
       payload = std::move(extra);
+    }
+    if (busy.count() > 0) {
+      const auto until = std::chrono::steady_clock::now() + busy;
+      while (std::chrono::steady_clock::now() < until) {
+      }
     }
     router.send(identity, zmq::send_flags::sndmore);
     router.send(payload, zmq::send_flags::none);
