@@ -146,9 +146,9 @@ class ServerClock:
         """Mean handle and send microseconds per request since construction (or the last call);
         the stats requests themselves are left out."""
         end = self.read()
-        # The closing stats request is counted in `requests` but not yet in the times; the
-        # opening one is in both, at a few microseconds.
-        n = max(1, end[0] - self.start[0] - 2)
+        # `requests` counts the closing stats request, whose time is not in yet; the opening
+        # one was counted before `start` was read, its few microseconds of time after.
+        n = max(1, end[0] - self.start[0] - 1)
         handle, send = ((end[k] - self.start[k]) / n * 1e6 for k in (1, 2))
         self.start = self.read()
         return handle, send
