@@ -46,18 +46,21 @@ ObservationBuilder::ObservationBuilder(const EnvConfig& config)
     : config_(config),
       obs_dim_(config.observation == ObservationKind::kStandard
                    ? kStandardOwn + kStandardPerNeighbour * config.num_neighbours
-                   : kBadeaOwn + kBadeaPerNeighbour * config.num_neighbours),
-      best_key_(config.num_neighbours),
-      best_index_(config.num_neighbours) {}
+                   : kBadeaOwn + kBadeaPerNeighbour * config.num_neighbours) {}
+
+ObservationBuilder::Scratch& ObservationBuilder::ThreadScratch() {
+  thread_local Scratch scratch;
+  return scratch;
+}
 
 void ObservationBuilder::ForgetNeighbours() { std::fill(hint_.begin(), hint_.end(), -1); }
 
 void ObservationBuilder::ScanNearest() {
   const int n = config_.num_neighbours;
-  const int p = static_cast<int>(keys_.size());
-  const double* __restrict keys = keys_.data();
-  double* __restrict best_key = best_key_.data();
-  int* __restrict best_index = best_index_.data();
+  const int p = static_cast<int>(s_->keys.size());
+  const double* __restrict keys = s_->keys.data();
+  double* __restrict best_key = s_->best_key.data();
+  int* __restrict best_index = s_->best_index.data();
   for (int m = 0; m < n; ++m) best_key[m] = INFINITY;
   double worst = INFINITY;
   for (int k = 0; k < p; ++k) {
@@ -80,10 +83,10 @@ void ObservationBuilder::ScanNearest() {
 template <typename KeyOf>
 int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of) {
   const int n = config_.num_neighbours;
-  const int p = static_cast<int>(keys_.size());
-  double* __restrict keys = keys_.data();
-  double* __restrict best_key = best_key_.data();
-  int* __restrict best_index = best_index_.data();
+  const int p = static_cast<int>(s_->keys.size());
+  double* __restrict keys = s_->keys.data();
+  double* __restrict best_key = s_->best_key.data();
+  int* __restrict best_index = s_->best_index.data();
   int* hint = hint_.data() + static_cast<size_t>(observer) * n;
   const int want = std::min(n, p - (self_index >= 0 ? 1 : 0));
 
@@ -93,7 +96,7 @@ int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of
   bool hinted = want == n && hint[0] >= 0;
   double bound = -INFINITY;
   for (int r = 0; r < n && hinted; ++r) {
-    const int k = index_of_slot_[hint[r]];
+    const int k = s_->index_of_slot[hint[r]];
     hinted = k >= 0;
     if (hinted) {
       best_index[r] = k;
@@ -130,7 +133,7 @@ int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of
     ScanNearest();
   }
   if (want == n) {
-    for (int r = 0; r < n; ++r) hint[r] = slot_[best_index[r]];
+    for (int r = 0; r < n; ++r) hint[r] = s_->slot[best_index[r]];
   } else {
     hint[0] = -1;
   }
@@ -142,32 +145,35 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
   const std::vector<int>& present = sim.present_list();
   const size_t p = present.size();
   const int m = sim.num_aircraft();
-  px_.resize(p);
-  py_.resize(p);
-  pvx_.resize(p);
-  pvy_.resize(p);
-  keys_.resize(p);
-  slot_.assign(present.begin(), present.end());
-  index_of_slot_.assign(m, -1);
+  s_ = &ThreadScratch();
+  s_->best_key.resize(config_.num_neighbours);
+  s_->best_index.resize(config_.num_neighbours);
+  s_->px.resize(p);
+  s_->py.resize(p);
+  s_->pvx.resize(p);
+  s_->pvy.resize(p);
+  s_->keys.resize(p);
+  s_->slot.assign(present.begin(), present.end());
+  s_->index_of_slot.assign(m, -1);
   hint_.resize(static_cast<size_t>(m) * config_.num_neighbours, -1);
   for (size_t k = 0; k < p; ++k) {
     const int j = present[k];
-    px_[k] = sim.x(j);
-    py_[k] = sim.y(j);
-    pvx_[k] = sim.vx_kt(j);
-    pvy_[k] = sim.vy_kt(j);
-    index_of_slot_[j] = static_cast<int>(k);
+    s_->px[k] = sim.x(j);
+    s_->py[k] = sim.y(j);
+    s_->pvx[k] = sim.vx_kt(j);
+    s_->pvy[k] = sim.vy_kt(j);
+    s_->index_of_slot[j] = static_cast<int>(k);
   }
   const bool standard = config_.observation == ObservationKind::kStandard;
   const int n = config_.num_neighbours;
   const size_t max_pairs = static_cast<size_t>(m) * n;
   if (standard) {
-    for (std::vector<double>* v :
-         {&pair_.rx, &pair_.ry, &pair_.ux, &pair_.uy, &pair_.key, &pair_.hs, &pair_.hc}) {
+    for (std::vector<double>* v : {&s_->pair.rx, &s_->pair.ry, &s_->pair.ux, &s_->pair.uy,
+                                   &s_->pair.key, &s_->pair.hs, &s_->pair.hc}) {
       v->resize(max_pairs);
     }
-    pair_.out.resize(max_pairs);
-    pair_.feature.resize((kStandardPerNeighbour - 1) * max_pairs);
+    s_->pair.out.resize(max_pairs);
+    s_->pair.feature.resize((kStandardPerNeighbour - 1) * max_pairs);
   }
   size_t pairs = 0;
   for (int i = 0; i < m; ++i) {
@@ -183,14 +189,15 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
   if (!standard || pairs == 0) return;
   // All observers' neighbour pairs in one branch-free pass: the divisions and square roots of
   // different pairs overlap instead of each observer waiting on its own.
-  float* f = pair_.feature.data();
+  float* f = s_->pair.feature.data();
   const size_t stride = max_pairs;
-  StandardNeighbourFeatures(
-      pairs, pair_.hs.data(), pair_.hc.data(), config_.cpa_time_cap_s / 3600.0, pair_.rx.data(),
-      pair_.ry.data(), pair_.ux.data(), pair_.uy.data(), pair_.key.data(), f, f + stride,
-      f + 2 * stride, f + 3 * stride, f + 4 * stride, f + 5 * stride, f + 6 * stride);
+  StandardNeighbourFeatures(pairs, s_->pair.hs.data(), s_->pair.hc.data(),
+                            config_.cpa_time_cap_s / 3600.0, s_->pair.rx.data(), s_->pair.ry.data(),
+                            s_->pair.ux.data(), s_->pair.uy.data(), s_->pair.key.data(), f,
+                            f + stride, f + 2 * stride, f + 3 * stride, f + 4 * stride,
+                            f + 5 * stride, f + 6 * stride);
   for (size_t q = 0; q < pairs; ++q) {
-    float* nb = pair_.out[q];
+    float* nb = s_->pair.out[q];
     nb[0] = 1.0f;
     for (int j = 0; j < kStandardPerNeighbour - 1; ++j) nb[1 + j] = f[j * stride + q];
   }
@@ -204,9 +211,9 @@ size_t ObservationBuilder::QueueStandard(const Simulator& sim, const DriftCache&
   out[3] = static_cast<float>(sim.speed_kt(i));
 
   const double xi = sim.x(i), yi = sim.y(i);
-  const double* __restrict px = px_.data();
-  const double* __restrict py = py_.data();
-  const int count = SelectNearest(i, index_of_slot_[i], [=](int k) {
+  const double* __restrict px = s_->px.data();
+  const double* __restrict py = s_->py.data();
+  const int count = SelectNearest(i, s_->index_of_slot[i], [=](int k) {
     const double dx = px[k] - xi, dy = py[k] - yi;
     return dx * dx + dy * dy;
   });
@@ -218,15 +225,15 @@ size_t ObservationBuilder::QueueStandard(const Simulator& sim, const DriftCache&
       std::fill(nb, nb + kStandardPerNeighbour, 0.0f);
       continue;
     }
-    const int k = best_index_[r];
-    pair_.rx[pairs] = px[k] - xi;
-    pair_.ry[pairs] = py[k] - yi;
-    pair_.ux[pairs] = pvx_[k] - vxi;
-    pair_.uy[pairs] = pvy_[k] - vyi;
-    pair_.key[pairs] = best_key_[r];
-    pair_.hs[pairs] = hs;
-    pair_.hc[pairs] = hc;
-    pair_.out[pairs] = nb;
+    const int k = s_->best_index[r];
+    s_->pair.rx[pairs] = px[k] - xi;
+    s_->pair.ry[pairs] = py[k] - yi;
+    s_->pair.ux[pairs] = s_->pvx[k] - vxi;
+    s_->pair.uy[pairs] = s_->pvy[k] - vyi;
+    s_->pair.key[pairs] = s_->best_key[r];
+    s_->pair.hs[pairs] = hs;
+    s_->pair.hc[pairs] = hc;
+    s_->pair.out[pairs] = nb;
     ++pairs;
   }
   return pairs;
@@ -242,11 +249,11 @@ void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drif
   const double xi = sim.x(i), yi = sim.y(i);
   const double ahead_h = config_.badea_lookahead_s / 3600.0;
   const double vxi = sim.vx_kt(i), vyi = sim.vy_kt(i);
-  const double* __restrict px = px_.data();
-  const double* __restrict py = py_.data();
-  const double* __restrict pvx = pvx_.data();
-  const double* __restrict pvy = pvy_.data();
-  const int count = SelectNearest(i, index_of_slot_[i], [=](int k) {
+  const double* __restrict px = s_->px.data();
+  const double* __restrict py = s_->py.data();
+  const double* __restrict pvx = s_->pvx.data();
+  const double* __restrict pvy = s_->pvy.data();
+  const int count = SelectNearest(i, s_->index_of_slot[i], [=](int k) {
     const double ax = px[k] - xi + (pvx[k] - vxi) * ahead_h;
     const double ay = py[k] - yi + (pvy[k] - vyi) * ahead_h;
     return ax * ax + ay * ay;
@@ -260,13 +267,14 @@ void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drif
       nb[2] = nb[3] = nb[4] = 0.0f;
       continue;
     }
-    const int k = best_index_[n];
+    const int k = s_->best_index[n];
     const double dx = px[k] - xi, dy = py[k] - yi;
     nb[0] = static_cast<float>(std::sqrt(dx * dx + dy * dy));
-    nb[1] = static_cast<float>(std::sqrt(best_key_[n]));
+    nb[1] = static_cast<float>(std::sqrt(s_->best_key[n]));
     nb[2] = static_cast<float>(dx);
     nb[3] = static_cast<float>(dy);
-    nb[4] = static_cast<float>(detmath::WrapDeg180(sim.heading_deg(slot_[k]) - sim.heading_deg(i)));
+    nb[4] =
+        static_cast<float>(detmath::WrapDeg180(sim.heading_deg(s_->slot[k]) - sim.heading_deg(i)));
   }
 }
 

@@ -23,8 +23,8 @@ struct DriftCache {
 };
 
 // Builds per-agent observations into a caller-owned [num_aircraft, obs_dim] float buffer. Holds
-// scratch space and last step's neighbours (hints that change the speed, never the result), so
-// one builder serves one env and is not shared across threads.
+// last step's neighbours (hints that change the speed, never the result), so one builder serves
+// one env and is not shared across threads; its scratch space is per thread.
 class ObservationBuilder {
  public:
   // Prepares scratch for the config's neighbour count.
@@ -43,12 +43,12 @@ class ObservationBuilder {
   void Build(const Simulator& sim, const DriftCache& drift, const uint8_t* observe, float* obs);
 
  private:
-  // Sets keys_[k] = key_of(k) for every present k and selects the num_neighbours smallest
+  // Sets keys[k] = key_of(k) for every present k and selects the num_neighbours smallest
   // (k != self_index) by (key, k), ascending, into best_*; returns how many. Uses and updates the
   // hint of slot `observer`.
   template <typename KeyOf>
   int SelectNearest(int observer, int self_index, KeyOf key_of);
-  // Insertion scan over keys_ (self already excluded) into best_*: the fallback when the hint
+  // Insertion scan over keys (self already excluded) into best_*: the fallback when the hint
   // does not settle the selection.
   void ScanNearest();
   // Writes slot i's own features and zero blocks, and queues its neighbour pairs at index `pairs`
@@ -57,26 +57,34 @@ class ObservationBuilder {
                        size_t pairs);
   void BuildBadea(const Simulator& sim, const DriftCache& drift, int i, float* out);
 
+  // Scratch that lives only within one Build: the present aircraft gathered into contiguous
+  // arrays (the hot loops scan them once per observer), the selection's result and the queued
+  // neighbour pairs. One per thread, not per builder: a worker steps many envs in turn, and with
+  // a copy each their scratch (about 10 KB at M = 20, N = 4) crowded the core's caches.
+  struct Scratch {
+    std::vector<double> px, py, pvx, pvy, keys;
+    std::vector<int> slot, index_of_slot;
+    // The selection's result, nearest first.
+    std::vector<double> best_key;
+    std::vector<int> best_index;
+    // Every (observer, neighbour) pair of one Build as arrays: relative position and velocity,
+    // key, the observer's heading, where its block goes, and the features by row.
+    struct PairQueue {
+      std::vector<double> rx, ry, ux, uy, key, hs, hc;
+      std::vector<float*> out;
+      std::vector<float> feature;
+    } pair;
+  };
+  // This thread's scratch.
+  static Scratch& ThreadScratch();
+
   const EnvConfig config_;
   int obs_dim_;
-  // The present aircraft gathered once per Build into contiguous arrays (the hot loops scan them
-  // once per observer).
-  std::vector<double> px_, py_, pvx_, pvy_, keys_;
-  std::vector<int> slot_, index_of_slot_;
-  // The selection's result, nearest first.
-  std::vector<double> best_key_;
-  std::vector<int> best_index_;
+  Scratch* s_ = nullptr;  // this thread's, set by Build for the calls it makes
   // Per slot, the slots of its last num_neighbours neighbours (-1: none). Any num_neighbours
   // distinct present aircraft bound the nearest ones from above, so last step's list usually
   // turns the selection into a count fused with the key loop.
   std::vector<int> hint_;
-  // Every (observer, neighbour) pair of one Build as arrays: relative position and velocity, key,
-  // the observer's heading, where its block goes, and the features by row.
-  struct PairQueue {
-    std::vector<double> rx, ry, ux, uy, key, hs, hc;
-    std::vector<float*> out;
-    std::vector<float> feature;
-  } pair_;
 };
 
 }  // namespace atcsim

@@ -5,6 +5,8 @@
 #include <cfloat>
 #include <cmath>
 #include <cstring>
+#include <memory>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -214,6 +216,45 @@ TEST_CASE("Observations equal a from-the-definition reference bit for bit over w
       }
     }
   }
+}
+
+TEST_CASE("Builders that take turns on one thread's scratch each match the reference") {
+  // A worker steps many envs in turn, of any sizes: each Build must rely on nothing the last
+  // one (another env's) left in the shared scratch, and keep its own neighbour hints.
+  struct Player {
+    std::unique_ptr<Env> env;
+    OwnedBuffers buffers;
+    std::vector<float> actions;
+  };
+  std::vector<Player> players;
+  for (auto [name, m, n] : {std::tuple{"SA", 20, 4}, {"RE", 10, 12}, {"PA", 3, 2}, {"SA", 12, 8}}) {
+    auto env = MakeEnv(name, m, n);
+    OwnedBuffers buffers(env->spec());
+    std::vector<float> actions(static_cast<size_t>(m) * env->spec().action_dim);
+    players.push_back({std::move(env), std::move(buffers), std::move(actions)});
+  }
+  Rng rng(11);
+  for (size_t p = 0; p < players.size(); ++p) {
+    REQUIRE(players[p].env->Reset(p + 1, players[p].buffers.view()).ok());
+  }
+  int compared = 0, mismatches = 0;
+  for (int round = 0; round < 150; ++round) {
+    for (Player& player : players) {
+      Env& env = *player.env;
+      if (env.episode_over()) continue;
+      for (float& a : player.actions) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
+      REQUIRE(env.Step(player.actions.data(), player.buffers.view()).ok());
+      for (int i = 0; i < env.spec().num_agents; ++i) {
+        if (!player.buffers.active[i]) continue;
+        const std::vector<float> want = ReferenceObservation(env, i);
+        const float* got = player.buffers.obs.data() + static_cast<long>(i) * env.spec().obs_dim;
+        mismatches += std::memcmp(want.data(), got, want.size() * sizeof(float)) != 0;
+        ++compared;
+      }
+    }
+  }
+  CHECK(compared > 1000);
+  CHECK(mismatches == 0);
 }
 
 }  // namespace
