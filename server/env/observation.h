@@ -27,7 +27,7 @@ struct DriftCache {
 // one env and is not shared across threads; its scratch space is per thread.
 class ObservationBuilder {
  public:
-  // Prepares scratch for the config's neighbour count.
+  // A builder for the config's observation kind and neighbour count.
   explicit ObservationBuilder(const EnvConfig& config);
 
   // Features per agent.
@@ -44,12 +44,12 @@ class ObservationBuilder {
 
  private:
   // Sets keys[k] = key_of(k) for every present k and selects the num_neighbours smallest
-  // (k != self_index) by (key, k), ascending, into best_*; returns how many. Uses and updates the
-  // hint of slot `observer`.
+  // (k != self_index) by (key, k), ascending, into best_key / best_index; returns how many. Uses
+  // and updates the hint of slot `observer`.
   template <typename KeyOf>
   int SelectNearest(int observer, int self_index, KeyOf key_of);
-  // Insertion scan over keys (self already excluded) into best_*: the fallback when the hint
-  // does not settle the selection.
+  // Insertion scan over keys (self already excluded) into best_key / best_index: the fallback when
+  // the hint does not settle the selection.
   void ScanNearest();
   // Writes slot i's own features and zero blocks, and queues its neighbour pairs at index `pairs`
   // onward for the batched feature pass; returns the new pair count.
@@ -60,7 +60,7 @@ class ObservationBuilder {
   // Scratch that lives only within one Build: the present aircraft gathered into contiguous
   // arrays (the hot loops scan them once per observer), the selection's result and the queued
   // neighbour pairs. One per thread, not per builder: a worker steps many envs in turn, and with
-  // a copy each their scratch (about 10 KB at M = 20, N = 4) crowded the core's caches.
+  // a copy each their scratch (about 9 KB at M = 20, N = 4) crowded the core's caches.
   struct Scratch {
     std::vector<double> px, py, pvx, pvy, keys;
     std::vector<int> slot, index_of_slot;
