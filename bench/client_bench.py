@@ -143,18 +143,24 @@ class ServerClock:
         return s.requests, s.handle_s, s.send_s
 
     def per_request_us(self):
-        """Mean handle and send microseconds per request since construction (or the last call);
-        the stats requests themselves are left out."""
+        """Mean handle and send microseconds per request since construction; the stats
+        requests themselves are left out."""
         end = self.read()
         # `requests` counts the closing stats request, whose time is not in yet; the opening
         # one was counted before `start` was read, its few microseconds of time after.
         n = max(1, end[0] - self.start[0] - 1)
-        handle, send = ((end[k] - self.start[k]) / n * 1e6 for k in (1, 2))
-        self.start = self.read()
-        return handle, send
+        return tuple((end[k] - self.start[k]) / n * 1e6 for k in (1, 2))
 
     def close(self):
         self.connection.close()
+
+
+def start_echo(busy_us=0.0):
+    """An atcsim-echo on a free loopback port that spins busy_us before each echo; returns the
+    process and its endpoint."""
+    echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*", f"{busy_us:.1f}"],
+                            stdout=subprocess.PIPE, text=True)
+    return echo, echo.stdout.readline().split("endpoint=")[1].strip()
 
 
 def interleaved(runners, iterations, block=250):
@@ -231,9 +237,7 @@ def main():
                         help="--spin-us of the busy-polling server in the round-trip rows")
     args = parser.parse_args()
 
-    echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*"],
-                            stdout=subprocess.PIPE, text=True)
-    echo_endpoint = echo.stdout.readline().split("endpoint=")[1].strip()
+    echo, echo_endpoint = start_echo()
     binary = str(BUILD / "atcsim-server")
     server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads, binary=binary)
     spinning = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads, binary=binary,
@@ -255,10 +259,7 @@ def main():
                 steps[0].run(500, [])
                 handle_us = warm.per_request_us()[0]
                 warm.close()
-                busy_echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*",
-                                              f"{handle_us:.1f}"], stdout=subprocess.PIPE,
-                                             text=True)
-                busy_endpoint = busy_echo.stdout.readline().split("endpoint=")[1].strip()
+                busy_echo, busy_endpoint = start_echo(handle_us)
                 floors = [BareRoundTrip(steps[0], decode=False),
                           BareRoundTrip(steps[0], decode=True),
                           EchoRoundTrip(busy_endpoint, steps[0].response_bytes, 0.0)]
