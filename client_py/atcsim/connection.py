@@ -32,20 +32,24 @@ def varint(value: int) -> bytes:
 
 
 class StepEncoder:
-    """Serialises full-batch step requests of one pool by splicing: the bytes protobuf writes
-    for a ``Request`` are its protocol version, its id, then the step body, whose last field is
-    the actions blob; only the id and the blob change from step to step, so the rest is
-    serialised once, here, by protobuf itself. Saves building and serialising a message per
-    step (1.6 us in a tight loop, several times that in a round trip, where the client's code
-    runs with cold caches). A test checks the bytes against ``SerializeToString``."""
+    """Serialises the step requests of one pool for one set of env ids (None: the whole pool)
+    by splicing: the bytes protobuf writes for a ``Request`` are its protocol version, its id,
+    then the step body, whose last field is the actions blob; only the id and the blob change
+    from step to step, so the rest (pool id, env ids, shape) is serialised once, here, by
+    protobuf itself. Saves building and serialising a message per step (1.6 us in a tight loop,
+    several times that in a round trip, where the client's code runs with cold caches; about
+    100 us for the 64 env ids of a half-pool step). A test checks the bytes against
+    ``SerializeToString``. Ids that protobuf refuses raise here, as on the message path."""
 
-    def __init__(self, pool_id: int, shape: tuple):
+    def __init__(self, pool_id: int, shape: tuple, env_ids=None):
         self.shape = tuple(shape)
         size = 4 * int(np.prod(self.shape))
         templates = []
         for fill in (b"\x00", b"\xff"):
             request = pb.Request(protocol_version=PROTOCOL_VERSION)
             request.step.pool_id = pool_id
+            if env_ids is not None:
+                request.step.env_ids.extend([int(i) for i in env_ids])
             request.step.actions.dtype = pb.FLOAT32
             request.step.actions.shape.extend(self.shape)
             request.step.actions.data = fill * size

@@ -16,6 +16,8 @@ _LAYOUTS = ("packed", "frames", "inline")
 _DTYPES = {pb.FLOAT32: np.float32, pb.UINT8: np.uint8, pb.INT32: np.int32, pb.FLOAT64: np.float64}
 _F32 = np.dtype("<f4")
 _BOOL = np.dtype(np.bool_)
+# Step encoders kept for env id subsets; past this many the cache starts over.
+_MAX_SUBSET_ENCODERS = 64
 
 
 def tensor_bytes(t: "pb.Tensor", frames: Sequence = (), packed: bytes = b""):
@@ -199,9 +201,11 @@ class RemotePool:
         # The env ids each request in flight asked for, to decode its batch without reading
         # them back.
         self._all_ids = np.arange(num_envs, dtype=np.int64)
+        self._all_ids.flags.writeable = False  # every full batch's info["env_ids"]
         self._ids_in_flight: Dict[int, np.ndarray] = {}
         self._step_encoder = StepEncoder(
             self.pool_id, (num_envs, self.spec.num_agents, self.spec.action_dim))
+        self._subset_encoders: Dict[tuple, tuple] = {}  # see _encoder_for
 
     def reset_async(self, env_ids: Optional[Sequence[int]] = None,
                     seeds: Optional[Sequence[int]] = None, scenario_set: Optional[str] = None,
@@ -226,13 +230,17 @@ class RemotePool:
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.dtype != _F32:
             a = a.astype(_F32)
+        if env_ids is None:
+            encoder, ids = self._step_encoder, self._all_ids
+        else:
+            encoder, ids = self._encoder_for(env_ids)
         # tobytes() writes C order whatever the array's strides.
-        if env_ids is None and a.shape == self._step_encoder.shape and self._step_encoder.usable:
-            request_id = self.connection.send_encoded(self._step_encoder, a.tobytes())
-            self._ids_in_flight[request_id] = self._all_ids
+        if encoder is not None and a.shape == encoder.shape and encoder.usable:
+            request_id = self.connection.send_encoded(encoder, a.tobytes())
+            self._ids_in_flight[request_id] = ids
             return request_id
-        # Partial batches and wrong shapes (which the server names in its error) take the
-        # message path: a fresh message filled in place. Reusing one would keep every old
+        # Wrong shapes and ids no encoder takes (which the server or protobuf names in its
+        # error) take the message path: a fresh message filled in place. Reusing one would keep every old
         # actions blob in the message's arena (upb frees it only with the message).
         request = pb.Request()
         step = request.step
@@ -248,6 +256,28 @@ class RemotePool:
         request_id = self.connection.send_request(request)
         self._ids_in_flight[request_id] = ids
         return request_id
+
+    def _encoder_for(self, env_ids):
+        """The step encoder of these env ids and the ids as a read-only int64 array, cached by
+        the ids' bytes (a learner steps the same few subsets again and again); (None, None) for
+        ids the message path should handle, so that its errors name them."""
+        ids = env_ids if type(env_ids) is np.ndarray else np.asarray(env_ids)
+        if ids.ndim != 1 or ids.dtype.kind not in "iu" or not len(ids):
+            return None, None
+        key = (ids.dtype.str, ids.tobytes())
+        hit = self._subset_encoders.get(key)
+        if hit is None:
+            try:
+                encoder = StepEncoder(self.pool_id, (len(ids),) + self._step_encoder.shape[1:],
+                                      ids)
+            except (ValueError, TypeError, OverflowError):  # not uint32: the message path says
+                return None, None
+            frozen = ids.astype(np.int64)
+            frozen.flags.writeable = False
+            if len(self._subset_encoders) >= _MAX_SUBSET_ENCODERS:
+                self._subset_encoders.clear()
+            hit = self._subset_encoders[key] = (encoder, frozen)
+        return hit
 
     def wait(self, request_id: int) -> Batch:
         """Waits for a reset or step sent with the *_async calls."""

@@ -1,6 +1,8 @@
 """The connection layer: the spliced step encoding is protobuf's bytes, and errors still name
 what was wrong when steps take the fast path."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -9,9 +11,11 @@ from atcsim._proto import pb
 from atcsim.connection import PROTOCOL_VERSION, StepEncoder, varint
 
 
-def message_bytes(pool_id, request_id, actions):
+def message_bytes(pool_id, request_id, actions, env_ids=None):
     request = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id)
     request.step.pool_id = pool_id
+    if env_ids is not None:
+        request.step.env_ids.extend(env_ids)
     request.step.actions.dtype = pb.FLOAT32
     request.step.actions.shape.extend(actions.shape)
     request.step.actions.data = actions.tobytes()
@@ -27,6 +31,67 @@ def test_step_encoder_writes_what_protobuf_writes(pool_id, shape):
         actions = rng.uniform(-1, 1, shape).astype(np.float32)
         assert encoder.encode(request_id, actions.tobytes()) == message_bytes(
             pool_id, request_id, actions)
+
+
+@pytest.mark.parametrize("env_ids", [[0], [5, 3, 9], list(range(64, 128)), [2**32 - 1, 0, 127, 128]])
+def test_step_encoder_for_env_ids_writes_what_protobuf_writes(env_ids):
+    shape = (len(env_ids), 7, 2)
+    encoder = StepEncoder(300, shape, np.array(env_ids, dtype=np.uint64))
+    assert encoder.usable
+    actions = np.random.default_rng(len(env_ids)).uniform(-1, 1, shape).astype(np.float32)
+    for request_id in (1, 128, 2**40):
+        assert encoder.encode(request_id, actions.tobytes()) == message_bytes(
+            300, request_id, actions, env_ids)
+
+
+def test_subset_steps_reuse_one_encoder_per_subset_and_keep_the_errors(server):
+    """Steps of env id subsets are spliced too, with one cached encoder per subset (whatever
+    sequence type names it, the cache bounded); ids that protobuf or the server refuses still
+    raise what they raised on the message path, and the pool keeps stepping."""
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 4}, 8, endpoint=server.endpoint, seed=1)
+    env.reset()
+    pool = env._pool
+    half = env.no_action(4)
+    for ids in ([0, 1, 2, 3], (0, 1, 2, 3), np.arange(4), [4, 5, 6, 7]):
+        *_, info = env.step(half, env_ids=ids)
+        assert list(info["env_ids"]) == list(ids) and not info["env_ids"].flags.writeable
+    assert len(pool._subset_encoders) == 2  # list, tuple and int64 array share a key
+    with pytest.raises(ValueError):
+        env.step(half, env_ids=[0, 1, 2, -1])
+    with pytest.raises(atcsim.AtcsimError, match=r"env_ids\[3\]=8"):
+        env.step(half, env_ids=[0, 1, 2, 8])
+    with pytest.raises(atcsim.AtcsimError, match=r"env_ids\[3\].*appears twice"):
+        env.step(half, env_ids=[0, 1, 2, 2])
+    with pytest.raises(atcsim.AtcsimError, match=r"actions.shape=\[3,4,2\]"):
+        env.step(env.no_action(3), env_ids=[0, 1, 2, 3])
+    # 28 pairs and 56 triples: more subsets than the cache holds.
+    for ids in itertools.chain(*(itertools.combinations(range(8), n) for n in (2, 3))):
+        env.step(env.no_action(len(ids)), env_ids=ids)
+    assert 0 < len(pool._subset_encoders) <= 64
+    *_, info = env.step(half, env_ids=[7, 6, 5, 4])
+    assert list(info["env_ids"]) == [7, 6, 5, 4]
+    env.close()
+
+
+def test_subset_steps_spliced_equal_the_message_path(server):
+    """Two pools of the same seed step the same subsets with the same actions, one spliced and
+    one through protobuf messages: every output is the same."""
+    envs = [atcsim.vector_env({"env": "PA", "num_aircraft": 6}, 6, endpoint=server.endpoint,
+                              seed=4) for _ in range(2)]
+    envs[1]._pool._encoder_for = lambda env_ids: (None, None)  # the message path only
+    for env in envs:
+        env.reset()
+    rng = np.random.default_rng(5)
+    for _ in range(150):
+        ids = rng.choice(6, size=3, replace=False)
+        actions = rng.uniform(-1, 1, (3, 6, 1)).astype(np.float32)
+        out = [env.step(actions, env_ids=ids.tolist()) for env in envs]
+        for a, b in zip(out[0][:4], out[1][:4]):
+            assert np.array_equal(a, b)
+        assert out[0][4]["episodes"] == out[1][4]["episodes"]
+    assert envs[0]._pool._subset_encoders and not envs[1]._pool._subset_encoders
+    for env in envs:
+        env.close()
 
 
 def test_varint_is_protobufs():
