@@ -125,14 +125,21 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
 
   observer_.Build(sim_, drift_, was_present_.data(), out.obs);
   const bool individual = config_.termination == TerminationMode::kIndividual;
+  // Local restrict pointers: byte stores may alias anything, so through `out` every store
+  // would reload the other pointers.
+  uint8_t* __restrict active_out = out.active;
+  uint8_t* __restrict terminated_out = out.terminated;
+  uint8_t* __restrict truncated_out = out.truncated;
+  float* __restrict reward_out = out.reward;
+  const uint8_t* __restrict was_present = was_present_.data();
   for (int i = 0; i < m; ++i) {
-    const bool active = was_present_[i] != 0;
+    const bool active = was_present[i] != 0;
     const bool present_now = sim_.present(i);
-    out.active[i] = active;
-    out.reward[i] = active ? reward : 0.0f;
+    active_out[i] = active;
+    reward_out[i] = active ? reward : 0.0f;
     const bool exited_now = active && !present_now;
-    out.terminated[i] = active && (individual ? exited_now : episode_terminated);
-    out.truncated[i] = active && present_now && episode_truncated;
+    terminated_out[i] = active && (individual ? exited_now : episode_terminated);
+    truncated_out[i] = active && present_now && episode_truncated;
   }
 
   metrics_.steps += 1;
