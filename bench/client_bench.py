@@ -13,7 +13,10 @@
    worker thread and from one with two;
 3. that figure as a fraction of the in-process core speed (atcsim-bench-core, same run);
 4. the server's own time per request from its stats (handle_s, send_s), beside each figure:
-   what of a round trip was the server's, and whether it bounds the throughput.
+   what of a round trip was the server's, and whether it bounds the throughput;
+5. the CPU time per request of each side (the server's loop and its ZeroMQ I/O thread, the
+   Python client and its I/O thread) with two in flight, and the throughput the machine's cores
+   allow at that cost.
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
                                              [--server-spin-us 200]
@@ -21,6 +24,7 @@ Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--ite
 
 import argparse
 import itertools
+import os
 import pathlib
 import re
 import subprocess
@@ -155,6 +159,46 @@ class ServerClock:
         self.connection.close()
 
 
+class CpuClock:
+    """CPU time of the server process and of this one, each split into its own threads (the
+    request loop and workers; Python) and ZeroMQ's I/O threads, from /proc/PID/task/*/stat:
+    where the time of a stretch of requests went, and how many requests the machine's cores
+    could carry at that cost. None where /proc is not there."""
+
+    GROUPS = ("server", "server io", "client", "client io")
+
+    def __init__(self, server_pid):
+        self.pids = {"server": server_pid, "client": os.getpid()}
+        self.tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+        self.start = self.read()
+
+    def read(self):
+        totals = dict.fromkeys(self.GROUPS, 0.0)
+        for side, pid in self.pids.items():
+            for tid in os.listdir(f"/proc/{pid}/task"):
+                try:
+                    with open(f"/proc/{pid}/task/{tid}/comm") as f:
+                        io = f.read().startswith("ZMQbg")
+                    with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                        fields = f.read().rsplit(")", 1)[1].split()
+                except OSError:  # a thread that ended meanwhile
+                    continue
+                totals[side + " io" if io else side] += (int(fields[11]) + int(fields[12]))
+        return {k: v * self.tick_s for k, v in totals.items()}
+
+    def per_request_us(self, requests):
+        """Microseconds of CPU per request and group since construction."""
+        end = self.read()
+        return {k: (end[k] - self.start[k]) / requests * 1e6 for k in self.GROUPS}
+
+    @staticmethod
+    def create(server_pid):
+        try:
+            return CpuClock(server_pid)
+        except OSError:
+            return None
+
+
 def start_echo(busy_us=0.0):
     """An atcsim-echo on a free loopback port that spins busy_us before each echo; returns the
     process and its endpoint."""
@@ -175,11 +219,12 @@ def interleaved(runners, iterations, block=250):
     return samples
 
 
-def throughput(endpoint, num_envs, seconds, pipelined):
+def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None):
     """Agent-steps per second with ``num_envs`` envs per request: one request at a time, or
     (pipelined) two in flight over a pool of twice as many envs, the second half stepping while
     the learner takes in the first (what step_async/step_wait are for); with the server's own
-    microseconds per request and the share of the time it was busy."""
+    microseconds per request, the share of the time it was busy, and (given the server's pid)
+    the CPU microseconds per request of each side (CpuClock; None without /proc)."""
     pool_envs = 2 * num_envs if pipelined else num_envs
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, pool_envs,
                             endpoint=endpoint, seed=2)
@@ -190,6 +235,7 @@ def throughput(endpoint, num_envs, seconds, pipelined):
     first, second = list(range(half)), list(range(half, pool_envs))
     agent_steps, k = 0, 0
     clock = ServerClock(endpoint)
+    cpu = CpuClock.create(server_pid) if server_pid else None
     t0 = time.perf_counter()
     if pipelined:
         pending = env.step_async(actions[0][:half], first)
@@ -208,13 +254,14 @@ def throughput(endpoint, num_envs, seconds, pipelined):
             agent_steps += int(info["active"].sum())
             k += 1
     elapsed = time.perf_counter() - t0
+    requests = 2 * k + 1 if pipelined else k
+    cpu_us = cpu.per_request_us(requests) if cpu else None
     handle, send = clock.per_request_us()
     clock.close()
-    requests = 2 * k + 1 if pipelined else k
     env.close()
     # The share of the wall time the server was busy: near 1, the server bounds the figure.
     busy = (handle + send) * 1e-6 * requests / elapsed
-    return agent_steps / elapsed, handle + send, busy
+    return agent_steps / elapsed, handle + send, busy, cpu_us, agent_steps / max(1, requests)
 
 
 def core_speed(seconds):
@@ -302,15 +349,34 @@ def main():
             print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
             print(f"  {'envs/request':>12} {'threads':>7} {'sync':>8} {'2 in flight':>12} "
                   f"{'best/core':>10}   server us (busy): sync, 2 in flight")
+            cpu_rows = []
             for n in (1, 16, 64, 256):
                 for threads, endpoint_server in servers.items():
-                    endpoint = endpoint_server.endpoint
-                    sync, sync_us, sync_busy = throughput(endpoint, n, args.seconds, False)
-                    piped, piped_us, piped_busy = throughput(endpoint, n, args.seconds, True)
+                    endpoint, pid = endpoint_server.endpoint, endpoint_server.process.pid
+                    sync, sync_us, sync_busy, _, _ = throughput(endpoint, n, args.seconds, False)
+                    piped, piped_us, piped_busy, cpu_us, per_request = throughput(
+                        endpoint, n, args.seconds, True, pid)
                     best = max(sync, piped)
                     print(f"  {n:>12} {threads:>7} {sync / 1e6:7.2f}M {piped / 1e6:11.2f}M "
                           f"{best / core:9.2f}x   {sync_us:7.1f} ({sync_busy:4.0%}), "
                           f"{piped_us:7.1f} ({piped_busy:4.0%})")
+                    if cpu_us:
+                        cpu_rows.append((n, threads, piped, cpu_us, per_request))
+            if cpu_rows:
+                # Every thread of both processes shares the machine's cores: at this much CPU
+                # per request they carry at most cores / total requests a second, whatever
+                # overlaps with what.
+                cores = len(os.sched_getaffinity(0))
+                print(f"\nCPU per request with two in flight (us, from /proc; every thread of both "
+                      f"processes shares the {cores} cores, which bounds the figure):")
+                print(f"  {'envs/request':>12} {'threads':>7} {'server':>7} {'srv io':>7} "
+                      f"{'client':>7} {'cli io':>7} {'total':>7}   {'got':>6} {'cores allow':>11}")
+                for n, threads, piped, cpu_us, per_request in cpu_rows:
+                    total = sum(cpu_us.values())
+                    bound = per_request / (total * 1e-6 / cores) if total > 0 else float("inf")
+                    print(f"  {n:>12} {threads:>7} " +
+                          " ".join(f"{cpu_us[g]:7.1f}" for g in CpuClock.GROUPS) +
+                          f" {total:7.1f}   {piped / 1e6:5.2f}M {bound / 1e6:10.2f}M")
         finally:
             for extra in servers.values():
                 if extra is not server:
