@@ -37,9 +37,10 @@ class StepEncoder:
     then the step body, whose last field is the actions blob; only the id and the blob change
     from step to step, so the rest (pool id, env ids, shape) is serialised once, here, by
     protobuf itself. Saves building and serialising a message per step (1.6 us in a tight loop,
-    several times that in a round trip, where the client's code runs with cold caches; about
-    100 us for the 64 env ids of a half-pool step). A test checks the bytes against
-    ``SerializeToString``. Ids that protobuf refuses raise here, as on the message path."""
+    several times that in a round trip, where the client's code runs with cold caches; for a
+    half-pool step naming 64 env ids, 47 us against 12 us in a tight loop). A test checks the
+    bytes against ``SerializeToString``. Ids that protobuf refuses raise here, as on the message
+    path."""
 
     def __init__(self, pool_id: int, shape: tuple, env_ids=None):
         self.shape = tuple(shape)

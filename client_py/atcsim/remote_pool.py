@@ -240,8 +240,8 @@ class RemotePool:
             self._ids_in_flight[request_id] = ids
             return request_id
         # Wrong shapes and ids no encoder takes (which the server or protobuf names in its
-        # error) take the message path: a fresh message filled in place. Reusing one would keep every old
-        # actions blob in the message's arena (upb frees it only with the message).
+        # error) take the message path: a fresh message filled in place. Reusing one would keep
+        # every old actions blob in the message's arena (upb frees it only with the message).
         request = pb.Request()
         step = request.step
         step.pool_id = self.pool_id
