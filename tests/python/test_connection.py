@@ -33,7 +33,8 @@ def test_step_encoder_writes_what_protobuf_writes(pool_id, shape):
             pool_id, request_id, actions)
 
 
-@pytest.mark.parametrize("env_ids", [[0], [5, 3, 9], list(range(64, 128)), [2**32 - 1, 0, 127, 128]])
+@pytest.mark.parametrize("env_ids",
+                         [[0], [5, 3, 9], list(range(64, 128)), [2**32 - 1, 0, 127, 128]])
 def test_step_encoder_for_env_ids_writes_what_protobuf_writes(env_ids):
     shape = (len(env_ids), 7, 2)
     encoder = StepEncoder(300, shape, np.array(env_ids, dtype=np.uint64))
