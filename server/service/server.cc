@@ -1,5 +1,7 @@
 #include "server/service/server.h"
 
+#include <sched.h>
+
 #include <chrono>
 #include <cstdio>
 #include <vector>
@@ -74,6 +76,10 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
         const double until = NowSeconds() + spin_us * 1e-6;
         do {
           received = router.recv(frame, zmq::recv_flags::dontwait).has_value();
+          // Between polls the core goes to any thread that is ready, such as the I/O thread that
+          // must read the request off the socket first: a spinner that kept the core delayed it
+          // (3.2x the echo with a spinning client on 2 cores; 1.6x with the yield).
+          if (!received) sched_yield();
         } while (!received && NowSeconds() < until && !stop.load());
       }
       if (received || router.recv(frame, zmq::recv_flags::none)) {

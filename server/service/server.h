@@ -25,7 +25,8 @@ class Server {
   // Serves until `stop` becomes true (checked at least every poll_ms milliseconds). With
   // spin_us > 0 the loop busy-polls that long for the next request before sleeping: a client
   // that answers within it skips the server's sleep and wake-up (tens of us on a VM) at the
-  // cost of up to spin_us of CPU after every reply.
+  // cost of up to spin_us of CPU after every reply. Between polls it yields the core to any
+  // thread that is ready.
   void Run(const std::atomic<bool>& stop, int poll_ms = 100, int spin_us = 0);
 
  private:
