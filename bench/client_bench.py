@@ -163,7 +163,7 @@ class CpuClock:
     """CPU time of the server process and of this one, each split into its own threads (the
     request loop and workers; Python) and ZeroMQ's I/O threads, from /proc/PID/task/*/stat:
     where the time of a stretch of requests went, and how many requests the machine's cores
-    could carry at that cost. None where /proc is not there."""
+    could carry at that cost (Linux only: see ``create``)."""
 
     GROUPS = ("server", "server io", "client", "client io")
 
@@ -193,6 +193,7 @@ class CpuClock:
 
     @staticmethod
     def create(server_pid):
+        """A clock, or None where /proc cannot be read."""
         try:
             return CpuClock(server_pid)
         except OSError:
