@@ -21,6 +21,17 @@ if(ATCSIM_WERROR)
   add_compile_options(-Werror)
 endif()
 
+# Sanitized builds (scripts/sanitize.sh): a -fsanitize= list such as "address,undefined" or
+# "thread". Undefined behaviour aborts instead of printing and going on, so a test fails on it.
+# gcc 12's -Wmaybe-uninitialized fires inside libstdc++'s std::function under the sanitizers'
+# instrumentation (Catch2's regex code), a known false positive; it stays on everywhere else.
+set(ATCSIM_SANITIZE "" CACHE STRING "-fsanitize= list for the whole build (empty: none)")
+if(ATCSIM_SANITIZE)
+  add_compile_options(-fsanitize=${ATCSIM_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all -Wno-maybe-uninitialized)
+  add_link_options(-fsanitize=${ATCSIM_SANITIZE})
+endif()
+
 # The x86-64 micro-architecture level. The hot loops (keys and counts, CPA features, drift)
 # vectorise at any level; AVX2 (v3) makes them 4 doubles wide, ~15% faster than the baseline's
 # SSE2 (README, benchmarks). The bits do not depend on it: no FMA contraction, and vector IEEE

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test: installs what is missing, builds, runs the Catch2 suite and the pytest suite
 # (real atcsim-server processes on loopback), and checks that a Debug build for the x86-64
-# baseline and the Release build (AVX2 where the machine has it) produce the same bits.
+# baseline and the Release build (AVX2 where the machine has it) produce the same bits, and runs
+# the tests again against sanitized builds (scripts/sanitize.sh).
 source "$(dirname "$0")/common.sh"
 "$ROOT/scripts/setup.sh"
 
@@ -30,4 +31,7 @@ mapfile -t sources < <(cd "$ROOT" && git ls-files '*.cc' '*.h' 2>/dev/null || tr
 if [ "${#sources[@]}" -gt 0 ]; then
   (cd "$ROOT" && clang-format --dry-run -Werror "${sources[@]}")
 fi
+log "sanitizers (ASan + UBSan: every test; TSan: the threaded pools)"
+"$ROOT/scripts/sanitize.sh"
+
 echo "all checks passed"
