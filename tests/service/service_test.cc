@@ -1,10 +1,17 @@
 #include "server/service/service.h"
 
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+#include <google/protobuf/stubs/logging.h>
+
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <new>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "tests/service/service_test_util.h"
 
@@ -15,6 +22,10 @@ thread_local bool g_count_allocations = false;
 thread_local long g_allocations = 0;
 }  // namespace
 
+// gcc sees operator new's calls inlined into code that frees through these replacements and
+// warns of a new/free mismatch, which the replacement as a set makes right.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t size) {
   if (g_count_allocations) ++g_allocations;
   if (void* p = std::malloc(size ? size : 1)) return p;
@@ -37,6 +48,7 @@ void* operator new[](std::size_t size, const std::nothrow_t& tag) noexcept {
 }
 void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
 void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
 
 namespace atcsim {
 namespace {
@@ -370,6 +382,144 @@ TEST_CASE("Bad requests get an error naming the problem and change nothing") {
   SetActions(step.mutable_step()->mutable_actions(), 2, 5, 2, -1.0f);
   v1::Response ok = Call(&service, step);
   CHECK(ok.status().code() == v1::OK);
+}
+
+// Valid requests on `pool` that mutations start from: every kind, with maps, repeated fields,
+// tensors and strings to corrupt.
+std::vector<std::string> SeedRequests(uint64_t pool) {
+  std::vector<v1::Request> requests;
+  requests.push_back(NewRequest());
+  requests.back().mutable_hello();
+  requests.push_back(MakeRequest("SA", 5, 2));
+  (*requests.back().mutable_make()->mutable_config()->mutable_params())["reward.priority"] = -0.1;
+  requests.back().mutable_make()->set_packed_tensors(true);
+  requests.push_back(NewRequest());
+  requests.back().mutable_reset()->set_pool_id(pool);
+  requests.back().mutable_reset()->add_seeds(11);
+  requests.back().mutable_reset()->add_seeds(12);
+  requests.push_back(NewRequest());
+  requests.back().mutable_reset()->set_pool_id(pool);
+  requests.back().mutable_reset()->set_scenario_set("test");
+  requests.back().mutable_reset()->add_env_ids(1);
+  requests.back().mutable_reset()->add_scenario_indices(3);
+  for (float value : {-1.0f, 0.25f, 1.0f}) {
+    requests.push_back(NewRequest());
+    requests.back().mutable_step()->set_pool_id(pool);
+    SetActions(requests.back().mutable_step()->mutable_actions(), 2, 5, 2, value);
+  }
+  requests.push_back(NewRequest());
+  requests.back().mutable_step()->set_pool_id(pool);
+  requests.back().mutable_step()->add_env_ids(1);
+  SetActions(requests.back().mutable_step()->mutable_actions(), 1, 5, 2, 0.5f);
+  std::vector<std::string> bytes;
+  for (const v1::Request& r : requests) bytes.push_back(r.SerializeAsString());
+  return bytes;
+}
+
+// One to three random edits: flip a bit, overwrite, insert or delete a byte, or cut the tail.
+std::string Mutate(std::string bytes, std::mt19937_64* rng) {
+  const int edits = 1 + static_cast<int>((*rng)() % 3);
+  for (int e = 0; e < edits; ++e) {
+    const size_t at = bytes.empty() ? 0 : (*rng)() % bytes.size();
+    const char byte = static_cast<char>((*rng)() & 0xff);
+    switch ((*rng)() % 5) {
+      case 0:
+        if (!bytes.empty()) bytes[at] ^= static_cast<char>(1 << ((*rng)() % 8));
+        break;
+      case 1:
+        if (!bytes.empty()) bytes[at] = byte;
+        break;
+      case 2:
+        bytes.insert(bytes.begin() + static_cast<long>(at), byte);
+        break;
+      case 3:
+        if (!bytes.empty()) bytes.erase(at, 1);
+        break;
+      default:
+        bytes.resize(at);
+        break;
+    }
+  }
+  return bytes;
+}
+
+// A reply's bytes with its maps in key order (protobuf writes a map in its hash order, which
+// differs between two maps of the same entries), parsed back from what Handle returned.
+std::string Canonical(const std::string& reply) {
+  v1::Response response;
+  REQUIRE(response.ParseFromString(reply));
+  std::string bytes;
+  google::protobuf::io::StringOutputStream stream(&bytes);
+  google::protobuf::io::CodedOutputStream out(&stream);
+  out.SetSerializationDeterministic(true);
+  REQUIRE(response.SerializeToCodedStream(&out));
+  out.Trim();
+  return bytes;
+}
+
+// Two services fed the same requests, except that the twin never sees one the first refused:
+// if a refused request changed anything, the two would answer a later request differently.
+TEST_CASE("Mutated requests always get a reply, and those refused change nothing") {
+  ServiceOptions options;
+  options.max_envs_per_pool = 8;
+  options.max_aircraft = 30;
+  options.max_pools_per_client = 4;
+  Service service(options), twin(options);
+  // A request that both must answer alike.
+  auto both = [&](const v1::Request& request) {
+    const v1::Response reply = Call(&service, request);
+    REQUIRE(Canonical(Call(&twin, request).SerializeAsString()) ==
+            Canonical(reply.SerializeAsString()));
+    return reply;
+  };
+  auto fresh_pool = [&] {
+    const v1::Response made = both(MakeRequest("SA", 5, 2));
+    REQUIRE(made.status().code() == v1::OK);
+    v1::Request reset = NewRequest();
+    reset.mutable_reset()->set_pool_id(made.make().pool_id());
+    REQUIRE(both(reset).status().code() == v1::OK);
+    return made.make().pool_id();
+  };
+  uint64_t pool = fresh_pool();
+  std::vector<std::string> seeds = SeedRequests(pool);
+  std::mt19937_64 rng(20261216);
+  int refused = 0, accepted = 0, pools_lost = 0;
+  // protobuf logs every string field of invalid UTF-8 it parses; here that is hundreds of lines.
+  const google::protobuf::LogSilencer quiet;
+  for (int k = 0; k < 10000; ++k) {
+    const std::string bytes = Mutate(seeds[rng() % seeds.size()], &rng);
+    const std::string answer = service.Handle("client-a", bytes.data(), bytes.size(), 0);
+    v1::Response reply;
+    REQUIRE(reply.ParseFromString(answer));
+    if (reply.status().code() != v1::OK) {
+      ++refused;
+      CHECK_FALSE(reply.status().message().empty());
+    } else {
+      ++accepted;
+      const std::string twin_answer = twin.Handle("client-a", bytes.data(), bytes.size(), 0);
+      // Stats count requests and time them, which differ by design.
+      if (reply.body_case() != v1::Response::kStats) {
+        REQUIRE(Canonical(twin_answer) == Canonical(answer));
+      }
+    }
+    if (k % 50 == 49) {
+      // The probe: one good step of the same pool on both, answered bit for bit alike.
+      v1::Request step = NewRequest();
+      step.mutable_step()->set_pool_id(pool);
+      SetActions(step.mutable_step()->mutable_actions(), 2, 5, 2, 0.75f);
+      const v1::Response probe = both(step);
+      if (probe.status().code() != v1::OK) {  // an accepted mutation closed it
+        REQUIRE(probe.status().code() == v1::NOT_FOUND);
+        ++pools_lost;
+        pool = fresh_pool();
+        seeds = SeedRequests(pool);
+      }
+    }
+  }
+  // Both paths ran often, or the test would prove little.
+  CHECK(refused > 5000);
+  CHECK(accepted > 300);
+  CHECK(pools_lost < 30);
 }
 
 TEST_CASE("Idle pools are reclaimed after the timeout") {
