@@ -52,14 +52,16 @@ setup_python() {
   "$VENV/bin/python" -m pip install -q -e "$ROOT/client_py[test,learn]" "$(protobuf_python_pin)"
 }
 
-# build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default).
+# build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default),
+# adding the CMake options in the array BUILD_CPP_OPTIONS when the caller sets it.
 build_cpp() {
   local build_type="${1:-Release}" dir="${2:-$BUILD_DIR}"
   shift $(($# < 2 ? $# : 2))
-  log "building C++ ($build_type) in $dir${*:+: $*}"
+  local options=(${BUILD_CPP_OPTIONS[@]+"${BUILD_CPP_OPTIONS[@]}"})
+  log "building C++ ($build_type${options[*]:+ ${options[*]}}) in $dir${*:+: $*}"
   # ATCSIM_X86_LEVEL: auto (AVX2 where this machine has it), none (portable), v2, v3, v4.
   cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" \
-    -DATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" >/dev/null
+    -DATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" "${options[@]}" >/dev/null
   if [ "$#" -gt 0 ]; then
     cmake --build "$dir" -j "$(nproc)" --target "$@"
   else

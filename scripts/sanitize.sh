@@ -30,18 +30,12 @@ fail_on_reports() {
   echo "$1: no sanitizer reports"
 }
 
-# sanitized_build SANITIZERS DIR [TARGET...]
+# sanitized_build SANITIZERS DIR [TARGET...]: build_cpp with -fsanitize=SANITIZERS.
 sanitized_build() {
-  local sanitizers="$1" dir="$2"
+  local BUILD_CPP_OPTIONS=(-DATCSIM_SANITIZE="$1" -DATCSIM_BUILD_BENCH=OFF)
+  local dir="$2"
   shift 2
-  log "building C++ with -fsanitize=$sanitizers in $dir${*:+: $*}"
-  cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DATCSIM_SANITIZE="$sanitizers" -DATCSIM_BUILD_BENCH=OFF >/dev/null
-  if [ "$#" -gt 0 ]; then
-    cmake --build "$dir" -j "$(nproc)" --target "$@"
-  else
-    cmake --build "$dir" -j "$(nproc)"
-  fi
+  build_cpp RelWithDebInfo "$dir" "$@"
 }
 
 asan_dir="$BUILD_DIR-asan"
