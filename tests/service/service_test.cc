@@ -443,11 +443,9 @@ std::string Mutate(std::string bytes, std::mt19937_64* rng) {
   return bytes;
 }
 
-// A reply's bytes with its maps in key order (protobuf writes a map in its hash order, which
-// differs between two maps of the same entries), parsed back from what Handle returned.
-std::string Canonical(const std::string& reply) {
-  v1::Response response;
-  REQUIRE(response.ParseFromString(reply));
+// A reply's bytes with its maps in key order: protobuf writes a map in its hash order, which
+// differs between two maps of the same entries.
+std::string Canonical(const v1::Response& response) {
   std::string bytes;
   google::protobuf::io::StringOutputStream stream(&bytes);
   google::protobuf::io::CodedOutputStream out(&stream);
@@ -468,8 +466,7 @@ TEST_CASE("Mutated requests always get a reply, and those refused change nothing
   // A request that both must answer alike.
   auto both = [&](const v1::Request& request) {
     const v1::Response reply = Call(&service, request);
-    REQUIRE(Canonical(Call(&twin, request).SerializeAsString()) ==
-            Canonical(reply.SerializeAsString()));
+    REQUIRE(Canonical(Call(&twin, request)) == Canonical(reply));
     return reply;
   };
   auto fresh_pool = [&] {
@@ -488,18 +485,18 @@ TEST_CASE("Mutated requests always get a reply, and those refused change nothing
   const google::protobuf::LogSilencer quiet;
   for (int k = 0; k < 10000; ++k) {
     const std::string bytes = Mutate(seeds[rng() % seeds.size()], &rng);
-    const std::string answer = service.Handle("client-a", bytes.data(), bytes.size(), 0);
     v1::Response reply;
-    REQUIRE(reply.ParseFromString(answer));
+    REQUIRE(reply.ParseFromString(service.Handle("client-a", bytes.data(), bytes.size(), 0)));
     if (reply.status().code() != v1::OK) {
       ++refused;
       CHECK_FALSE(reply.status().message().empty());
     } else {
       ++accepted;
-      const std::string twin_answer = twin.Handle("client-a", bytes.data(), bytes.size(), 0);
+      v1::Response twin_reply;
+      REQUIRE(twin_reply.ParseFromString(twin.Handle("client-a", bytes.data(), bytes.size(), 0)));
       // Stats count requests and time them, which differ by design.
       if (reply.body_case() != v1::Response::kStats) {
-        REQUIRE(Canonical(twin_answer) == Canonical(answer));
+        REQUIRE(Canonical(twin_reply) == Canonical(reply));
       }
     }
     if (k % 50 == 49) {
