@@ -93,8 +93,8 @@ target_link_libraries(atcsim_pool PUBLIC atcsim_env Threads::Threads)
 add_subdirectory(proto)
 
 # service: the only code that sees ZeroMQ and Protobuf.
-add_library(atcsim_service server/service/codec.cc server/service/service.cc
-  server/service/server.cc)
+add_library(atcsim_service server/service/codec.cc server/service/log.cc
+  server/service/service.cc server/service/server.cc)
 target_link_libraries(atcsim_service PUBLIC atcsim_pool atcsim_proto cppzmq)
 
 add_executable(atcsim-server server/main.cc server/tools/flags.cc)
@@ -121,8 +121,8 @@ if(ATCSIM_BUILD_TESTS)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
-      env/env_test pool/thread_pool_test pool/pool_test service/codec_test service/service_test
-      service/server_test)
+      env/env_test pool/thread_pool_test pool/pool_test service/codec_test service/log_test
+      service/service_test service/server_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)
     target_link_libraries(${target} PRIVATE atcsim_service atcsim_test_main)

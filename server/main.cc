@@ -7,6 +7,7 @@
 #include <limits>
 #include <string>
 
+#include "server/service/log.h"
 #include "server/service/server.h"
 #include "server/tools/flags.h"
 
@@ -36,6 +37,10 @@ int main(int argc, char** argv) {
   flags.Define("spin-us", "0",
                "busy-poll this long for the next request before sleeping (lower latency for "
                "clients that reply fast, at the cost of CPU); 0 sleeps at once");
+  flags.Define("log-lines-per-s", "10",
+               "average cap on log lines (a client sending bad input in a loop gets an error "
+               "reply each time, a log line only within this budget); 0: no cap");
+  flags.Define("log-burst", "50", "log lines allowed at once before the average cap applies");
   std::string error;
   if (!flags.Parse(argc, argv, &error)) {
     std::cerr << "atcsim-server: " << error << "\n";
@@ -46,14 +51,15 @@ int main(int argc, char** argv) {
     return 0;
   }
   atcsim::ServiceOptions options;
-  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, spin_us;
-  double idle;
+  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, spin_us, log_burst;
+  double idle, log_rate;
   for (Status s :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
         flags.GetInt("max-total-envs", &max_total), flags.GetInt("max-aircraft", &max_aircraft),
         flags.GetInt("max-pools-per-client", &max_pools),
         flags.GetInt("max-request-bytes", &max_bytes), flags.GetDouble("idle-timeout-s", &idle),
-        flags.GetInt("spin-us", &spin_us)}) {
+        flags.GetInt("spin-us", &spin_us), flags.GetDouble("log-lines-per-s", &log_rate),
+        flags.GetInt("log-burst", &log_burst)}) {
     if (!s.ok()) {
       std::cerr << "atcsim-server: " << s.message() << "\n";
       return 2;
@@ -72,7 +78,8 @@ int main(int argc, char** argv) {
                          Range{"max-aircraft", double(max_aircraft), 2, kU32},
                          Range{"max-pools-per-client", double(max_pools), 1, kU32},
                          Range{"max-request-bytes", double(max_bytes), 1024, kNoMax},
-                         Range{"spin-us", double(spin_us), 0, 1000000}}) {
+                         Range{"spin-us", double(spin_us), 0, 1000000},
+                         Range{"log-burst", double(log_burst), 1, 1000000}}) {
     if (r.value < r.min || r.value > r.max) {
       const auto text = [](double v) { return std::to_string(static_cast<long long>(v)); };
       const std::string range =
@@ -87,6 +94,13 @@ int main(int argc, char** argv) {
               << ": must be > 0\n";
     return 2;
   }
+  if (!(log_rate >= 0) || log_rate == std::numeric_limits<double>::infinity()) {
+    std::cerr << "atcsim-server: --log-lines-per-s=" << flags.Get("log-lines-per-s")
+              << ": must be a number >= 0\n";
+    return 2;
+  }
+  atcsim::ServerLog().SetLimits(log_rate, static_cast<double>(log_burst));
+  atcsim::RouteProtobufLogsToServerLog();
   options.threads = static_cast<int>(threads);
   options.max_envs_per_pool = static_cast<uint32_t>(max_envs);
   options.max_total_envs = static_cast<uint64_t>(max_total);

@@ -2,17 +2,15 @@
 
 #include <sched.h>
 
-#include <chrono>
-#include <cstdio>
 #include <vector>
 #include <zmq.hpp>
+
+#include "server/service/log.h"
 
 namespace atcsim {
 namespace {
 
-double NowSeconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double NowSeconds() { return LogNowSeconds(); }
 
 std::string Hex(const std::string& bytes) {
   static const char* kDigits = "0123456789abcdef";
@@ -92,17 +90,16 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       }
     } catch (const zmq::error_t& e) {
       if (e.num() != EINTR) {  // a signal: the loop condition decides
-        std::fprintf(stderr, "atcsim-server: receive failed: %s\n", e.what());
+        LogUnlimitedF("atcsim-server: receive failed: %s", e.what());
         break;
       }
       frames.clear();
     }
     const double now = NowSeconds();
+    ServerLog().Flush(now);
     if (now - last_reclaim >= 1.0) {
       const int reclaimed = service_.ReclaimIdle(now);
-      if (reclaimed > 0) {
-        std::fprintf(stderr, "atcsim-server: reclaimed %d idle pool(s)\n", reclaimed);
-      }
+      if (reclaimed > 0) LogF("atcsim-server: reclaimed %d idle pool(s)", reclaimed);
       last_reclaim = now;
     }
     if (frames.empty()) continue;
@@ -110,8 +107,8 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
     const std::string* reply;
     if (frames.size() != 2) {
       // A DEALER sends exactly one payload frame; anything else is not our protocol.
-      std::fprintf(stderr, "atcsim-server: client %s sent %zu frames, expected 1; refused\n",
-                   Hex(identity).c_str(), frames.size() - 1);
+      LogF("atcsim-server: client %s sent %zu frames, expected 1; refused", Hex(identity).c_str(),
+           frames.size() - 1);
       reply = &service_.ErrorResponse(
           0, Status(StatusCode::kProtocol,
                     "expected one frame per request, got " + std::to_string(frames.size() - 1)));
@@ -135,11 +132,11 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
         router.send(frame, first < pieces.size() ? more : zmq::send_flags::dontwait);
       }
     } catch (const zmq::error_t& e) {
-      std::fprintf(stderr, "atcsim-server: reply to %s dropped: %s\n", Hex(identity).c_str(),
-                   e.what());
+      LogF("atcsim-server: reply to %s dropped: %s", Hex(identity).c_str(), e.what());
     }
     service_.AddSendSeconds(NowSeconds() - send_start);
   }
+  ServerLog().FlushUnlimited();
 }
 
 }  // namespace atcsim

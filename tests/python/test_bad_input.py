@@ -1,6 +1,9 @@
 """Every kind of bad input over the real socket: an error naming what was wrong, no state change,
 and a good request that still works afterwards."""
 
+import re
+import time
+
 import numpy as np
 import pytest
 import zmq
@@ -178,6 +181,57 @@ def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(smal
         assert good.call("hello", pb.HelloRequest()).protocol_version == 1
 
 
+def suppressed_count(line):
+    """N of the server's "N log line(s) suppressed" summary line, or None for another line."""
+    match = re.match(r"atcsim-server: (\d+) log line\(s\) suppressed", line)
+    return int(match.group(1)) if match else None
+
+
+def test_a_client_flooding_bad_input_gets_every_error_but_the_log_stays_bounded(server_factory):
+    """Every refused request is answered, but its log lines (the server's own for a multipart
+    message, protobuf's for a string of invalid UTF-8) stay within --log-lines-per-s after the
+    burst, and the summaries account for every line left out."""
+    server = server_factory(extra_args=["--log-lines-per-s", "5", "--log-burst", "10"])
+    rogue = zmq.Context.instance().socket(zmq.DEALER)
+    rogue.connect(server.endpoint)
+    hello = bytes([0x0A, 2, 0xFF, 0xFE])  # HelloRequest.client_name: not UTF-8
+    not_utf8 = bytes([0x08, PROTOCOL_VERSION, 0x10, 7, 0x52, len(hello)]) + hello
+    floods = 0
+    start = time.monotonic()
+    for k in range(1200):
+        if k % 6:
+            rogue.send(not_utf8)
+        else:
+            rogue.send_multipart([b"one", b"two"])
+        assert rogue.poll(5000)
+        resp = pb.Response()
+        resp.ParseFromString(rogue.recv())
+        assert resp.status.code == pb.PROTOCOL
+        floods += 1
+    rogue.close(0)
+
+    def counts():
+        lines = [line.rstrip("\n") for line in list(server.stderr_lines)]
+        summaries = [suppressed_count(line) for line in lines]
+        logged = sum(n is None for n in summaries)
+        return lines, logged, sum(n for n in summaries if n is not None)
+
+    # The summary of the flood's tail comes within a token's time (0.2 s) of its end.
+    deadline = time.monotonic() + 10
+    lines, logged, suppressed = counts()
+    while logged + suppressed < floods and time.monotonic() < deadline:
+        time.sleep(0.05)
+        lines, logged, suppressed = counts()
+    elapsed = time.monotonic() - start
+    assert logged + suppressed == floods, lines
+    assert suppressed > 0
+    assert len(lines) <= 10 + 5 * elapsed + 1, (len(lines), elapsed)
+    assert any("invalid UTF-8" in line and "protobuf" in line for line in lines)
+    assert any("expected 1; refused" in line for line in lines)
+    with Connection(server.endpoint) as good:
+        assert good.call("hello", pb.HelloRequest()).protocol_version == 1
+
+
 @pytest.mark.parametrize("flag, says", [
     (["--spin-us", "-1"], "--spin-us=-1: must be in [0, 1000000]"),
     (["--spin-us", "lots"], "--spin-us"),
@@ -185,6 +239,9 @@ def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(smal
     (["--max-aircraft", "1"], "--max-aircraft=1: must be in [2, 4294967295]"),
     (["--max-request-bytes", "10"], "--max-request-bytes=10: must be >= 1024"),
     (["--idle-timeout-s", "0"], "--idle-timeout-s=0: must be > 0"),
+    (["--log-lines-per-s", "-1"], "--log-lines-per-s=-1: must be a number >= 0"),
+    (["--log-lines-per-s", "nan"], "--log-lines-per-s=nan: must be a number >= 0"),
+    (["--log-burst", "0"], "--log-burst=0: must be in [1, 1000000]"),
 ])
 def test_bad_server_flags_exit_2_naming_the_flag(flag, says):
     import subprocess
