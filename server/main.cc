@@ -34,6 +34,9 @@ int main(int argc, char** argv) {
   flags.Define("max-pools-per-client", "256", "cap on pools one client holds");
   flags.Define("max-request-bytes", "67108864", "larger requests get RESOURCE_EXHAUSTED");
   flags.Define("idle-timeout-s", "600", "pools unused this long are reclaimed");
+  flags.Define("max-unsent-reply-bytes", "536870912",
+               "a client whose replies the server still holds unsent beyond this (it is not "
+               "reading them) gets RESOURCE_EXHAUSTED for steps and resets");
   flags.Define("spin-us", "0",
                "busy-poll this long for the next request before sleeping (lower latency for "
                "clients that reply fast, at the cost of CPU); 0 sleeps at once");
@@ -51,15 +54,17 @@ int main(int argc, char** argv) {
     return 0;
   }
   atcsim::ServiceOptions options;
-  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, spin_us, log_burst;
+  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent, spin_us,
+      log_burst;
   double idle, log_rate;
   for (Status s :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
         flags.GetInt("max-total-envs", &max_total), flags.GetInt("max-aircraft", &max_aircraft),
         flags.GetInt("max-pools-per-client", &max_pools),
-        flags.GetInt("max-request-bytes", &max_bytes), flags.GetDouble("idle-timeout-s", &idle),
-        flags.GetInt("spin-us", &spin_us), flags.GetDouble("log-lines-per-s", &log_rate),
-        flags.GetInt("log-burst", &log_burst)}) {
+        flags.GetInt("max-request-bytes", &max_bytes),
+        flags.GetInt("max-unsent-reply-bytes", &max_unsent),
+        flags.GetDouble("idle-timeout-s", &idle), flags.GetInt("spin-us", &spin_us),
+        flags.GetDouble("log-lines-per-s", &log_rate), flags.GetInt("log-burst", &log_burst)}) {
     if (!s.ok()) {
       std::cerr << "atcsim-server: " << s.message() << "\n";
       return 2;
@@ -78,6 +83,7 @@ int main(int argc, char** argv) {
                          Range{"max-aircraft", double(max_aircraft), 2, kU32},
                          Range{"max-pools-per-client", double(max_pools), 1, kU32},
                          Range{"max-request-bytes", double(max_bytes), 1024, kNoMax},
+                         Range{"max-unsent-reply-bytes", double(max_unsent), 0, kNoMax},
                          Range{"spin-us", double(spin_us), 0, 1000000},
                          Range{"log-burst", double(log_burst), 1, 1000000}}) {
     if (r.value < r.min || r.value > r.max) {
@@ -107,6 +113,7 @@ int main(int argc, char** argv) {
   options.max_aircraft = static_cast<uint32_t>(max_aircraft);
   options.max_pools_per_client = static_cast<uint32_t>(max_pools);
   options.max_request_bytes = static_cast<uint64_t>(max_bytes);
+  options.max_unsent_reply_bytes = static_cast<uint64_t>(max_unsent);
   options.idle_timeout_s = idle;
 
   // Responses of a few hundred KB are built every step: keep such blocks in the heap rather than

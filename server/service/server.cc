@@ -2,6 +2,14 @@
 
 #include <sched.h>
 
+#include <algorithm>
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <iterator>
+#include <memory>
+#include <new>
+#include <unordered_map>
 #include <vector>
 #include <zmq.hpp>
 
@@ -22,11 +30,61 @@ std::string Hex(const std::string& bytes) {
   return out;
 }
 
+// Every reply frame is a message of our own whose bytes count against its client until ZeroMQ
+// frees it: once its I/O thread has handed them all to the kernel, or dropped them with the peer.
+// The size sits in a header before the payload, which stays 16-byte aligned as malloc returns it.
+constexpr size_t kCountedHeader = 16;
+
+void FreeCounted(void* data, void* hint) {
+  char* block = static_cast<char*>(data) - kCountedHeader;
+  size_t size;
+  std::memcpy(&size, block, sizeof(size));
+  // The callback's last touch of the counter: the serve loop erases a counter it sees at zero.
+  static_cast<std::atomic<int64_t>*>(hint)->fetch_sub(static_cast<int64_t>(size),
+                                                      std::memory_order_release);
+  std::free(block);
+}
+
+zmq::message_t CountedMessage(size_t size, std::atomic<int64_t>* unsent) {
+  char* block = static_cast<char*>(std::malloc(kCountedHeader + size));
+  if (block == nullptr) throw std::bad_alloc();
+  std::memcpy(block, &size, sizeof(size));
+  unsent->fetch_add(static_cast<int64_t>(size), std::memory_order_relaxed);
+  try {
+    return zmq::message_t(block + kCountedHeader, size, &FreeCounted, unsent);
+  } catch (...) {
+    FreeCounted(block + kCountedHeader, unsent);
+    throw;
+  }
+}
+
 }  // namespace
 
 struct Server::Sockets {
+  // Per client, the bytes of its replies that ZeroMQ still holds. Declared before the context,
+  // whose end frees the messages still queued, so the counters outlive them.
+  std::unordered_map<std::string, std::unique_ptr<std::atomic<int64_t>>> unsent;
   zmq::context_t context{1};
   zmq::socket_t router{context, zmq::socket_type::router};
+
+  // The client's counter, made on first use.
+  std::atomic<int64_t>* Unsent(const std::string& identity) {
+    std::unique_ptr<std::atomic<int64_t>>& counter = unsent[identity];
+    if (!counter) counter = std::make_unique<std::atomic<int64_t>>(0);
+    return counter.get();
+  }
+  // What the client's counter says now (0 for a client without one).
+  uint64_t UnsentBytes(const std::string& identity) const {
+    auto it = unsent.find(identity);
+    if (it == unsent.end()) return 0;
+    return static_cast<uint64_t>(std::max<int64_t>(0, it->second->load(std::memory_order_acquire)));
+  }
+  // Drops the counters at zero: no message of theirs is left for a callback to touch.
+  void ForgetSent() {
+    for (auto it = unsent.begin(); it != unsent.end();) {
+      it = it->second->load(std::memory_order_acquire) == 0 ? unsent.erase(it) : std::next(it);
+    }
+  }
 };
 
 Server::Server(const ServiceOptions& options)
@@ -100,6 +158,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
     if (now - last_reclaim >= 1.0) {
       const int reclaimed = service_.ReclaimIdle(now);
       if (reclaimed > 0) LogF("atcsim-server: reclaimed %d idle pool(s)", reclaimed);
+      sockets_->ForgetSent();
       last_reclaim = now;
     }
     if (frames.empty()) continue;
@@ -113,7 +172,8 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
           0, Status(StatusCode::kProtocol,
                     "expected one frame per request, got " + std::to_string(frames.size() - 1)));
     } else {
-      reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now);
+      reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now,
+                               sockets_->UnsentBytes(identity));
     }
     const double send_start = NowSeconds();
     try {
@@ -121,12 +181,15 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       // copied into its frame's message here, before anything else runs.
       const std::vector<TensorFrame>& pieces = service_.reply_frames();
       const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
+      std::atomic<int64_t>* unsent = sockets_->Unsent(identity);
       router.send(zmq::buffer(identity), more);
-      router.send(zmq::buffer(*reply), pieces.empty() ? zmq::send_flags::dontwait : more);
+      zmq::message_t head = CountedMessage(reply->size(), unsent);
+      std::memcpy(head.data(), reply->data(), reply->size());
+      router.send(head, pieces.empty() ? zmq::send_flags::dontwait : more);
       for (size_t first = 0; first < pieces.size();) {
         size_t last = first;  // the pieces [first, last] make one frame
         while (last + 1 < pieces.size() && pieces[last + 1].frame == pieces[first].frame) ++last;
-        zmq::message_t frame(pieces[last].offset + pieces[last].size);
+        zmq::message_t frame = CountedMessage(pieces[last].offset + pieces[last].size, unsent);
         WriteFramePieces(&pieces[first], &pieces[last] + 1, static_cast<char*>(frame.data()));
         first = last + 1;
         router.send(frame, first < pieces.size() ? more : zmq::send_flags::dontwait);

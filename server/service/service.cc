@@ -66,7 +66,7 @@ const std::string& Service::ErrorResponse(uint64_t request_id, const Status& sta
 }
 
 const std::string& Service::Handle(const std::string& client, const void* data, size_t size,
-                                   double now_s) {
+                                   double now_s, uint64_t unsent_reply_bytes) {
   const ScopedSeconds timer(&handle_s_);
   if (start_s_ < 0) start_s_ = now_s;
   ++requests_;
@@ -89,6 +89,18 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
         Status(StatusCode::kProtocol,
                "protocol_version=" + std::to_string(request.protocol_version()) +
                    ": this server speaks version " + std::to_string(kProtocolVersion)));
+  }
+  if (unsent_reply_bytes > options_.max_unsent_reply_bytes &&
+      (request.has_step() || request.has_reset())) {
+    // Memory, not fairness: a client that sends steps without reading the replies would
+    // otherwise make the server hold every reply until it runs out of memory.
+    return ErrorResponse(
+        request.request_id(),
+        Status(StatusCode::kResourceExhausted,
+               std::to_string(unsent_reply_bytes) +
+                   " bytes of this client's earlier replies are still unsent, over the cap of " +
+                   std::to_string(options_.max_unsent_reply_bytes) +
+                   " (--max-unsent-reply-bytes): read them before stepping or resetting again"));
   }
   reply_frames_.clear();
   DetachBatch();

@@ -33,6 +33,9 @@ struct ServiceOptions {
   uint32_t max_pools_per_client = 256;
   uint64_t max_request_bytes = 64ull << 20;
   double idle_timeout_s = 600;  // a pool untouched this long is reclaimed
+  // Bytes of one client's replies that the server may still hold unsent (the client is not
+  // reading them) before its step and reset requests are refused.
+  uint64_t max_unsent_reply_bytes = 512ull << 20;
 };
 
 // Serves requests from many clients, each identified by an opaque id (the ROUTER identity).
@@ -44,8 +47,11 @@ class Service {
 
   // Handles one request payload from `client` at time `now_s` (seconds, any monotonic origin)
   // and returns the serialised Response, valid until the next call. Never throws; bad input
-  // yields an error status and leaves every pool as it was.
-  const std::string& Handle(const std::string& client, const void* data, size_t size, double now_s);
+  // yields an error status and leaves every pool as it was. `unsent_reply_bytes`: how much of
+  // this client's earlier replies the caller still holds; over the option's cap, steps and
+  // resets (whose replies are the big ones) are refused with RESOURCE_EXHAUSTED.
+  const std::string& Handle(const std::string& client, const void* data, size_t size, double now_s,
+                            uint64_t unsent_reply_bytes = 0);
 
   // Builds the serialised error response for a payload that could not be read at all; valid
   // until the next call.

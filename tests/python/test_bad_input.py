@@ -232,6 +232,76 @@ def test_a_client_flooding_bad_input_gets_every_error_but_the_log_stays_bounded(
         assert good.call("hello", pb.HelloRequest()).protocol_version == 1
 
 
+def rss_mb(pid):
+    with open(f"/proc/{pid}/status") as f:
+        return int(f.read().split("VmRSS:")[1].split()[0]) / 1024
+
+
+def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memory(
+        server_factory):
+    """400 steps of a 256-env pool sent without reading (300 MB of replies) are cut off at the
+    unsent-reply cap: later steps are refused with an error naming the flag, those refused change
+    nothing, the server's memory stays bounded, and once read the client may step again."""
+    cap = 4_000_000
+    server = server_factory(extra_args=["--max-unsent-reply-bytes", str(cap)])
+    # A socket that takes one reply off the wire and then stops, like a client that never reads
+    # (the client library's default queue would take a thousand).
+    lazy = zmq.Context.instance().socket(zmq.DEALER)
+    lazy.setsockopt(zmq.RCVHWM, 1)
+    lazy.setsockopt(zmq.RCVBUF, 1 << 16)
+    lazy.connect(server.endpoint)
+
+    def call(request_id, **body):
+        lazy.send(pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id,
+                             **body).SerializeToString())
+        assert lazy.poll(30000)
+        response = pb.Response()
+        response.ParseFromString(lazy.recv_multipart()[0])
+        assert response.status.code == pb.OK, response.status
+        return response
+
+    made = call(1000, make=pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=20),
+                                          num_envs=256, base_seed=1))
+    call(1001, reset=pb.ResetRequest(pool_id=made.make.pool_id))
+    request = step_request(made.make.pool_id, np.zeros((256, 20, 2), np.float32))
+    rss_before = rss_mb(server.process.pid)
+    for request_id in range(1, 401):
+        envelope = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id)
+        envelope.step.CopyFrom(request)
+        lazy.send(envelope.SerializeToString())
+    with Connection(server.endpoint, timeout_s=10) as other:
+        deadline = time.monotonic() + 120
+        while other.call("stats", pb.StatsRequest()).requests < 2 + 400 + 1:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        grown = rss_mb(server.process.pid) - rss_before
+        # Another client is served meanwhile.
+        assert other.call("hello", pb.HelloRequest()).protocol_version == 1
+    reply_mb = 256 * 20 * 36 * 4 / 1e6
+    assert grown < 400 * reply_mb / 3, grown  # unbounded, all 400 replies would be held
+
+    stepped, refused = 0, 0
+    for request_id in range(1, 401):
+        assert lazy.poll(30000)
+        frames = lazy.recv_multipart()
+        response = pb.Response()
+        response.ParseFromString(frames[0])
+        assert response.request_id == request_id  # every request answered, in order
+        if response.status.code == pb.OK:
+            stepped += 1
+        else:
+            assert response.status.code == pb.RESOURCE_EXHAUSTED
+            message = response.status.message
+            assert "--max-unsent-reply-bytes" in message and str(cap) in message, message
+            refused += 1
+    assert stepped >= 1 and refused >= 200, (stepped, refused)
+    stats = call(1002, stats=pb.StatsRequest()).stats
+    assert stats.env_steps == 256 * stepped  # the refused steps changed nothing
+    out = call(1003, step=request).step  # read up: the client may step again
+    assert out.obs.shape[:] == [256, 20, 36]
+    lazy.close(0)
+
+
 @pytest.mark.parametrize("flag, says", [
     (["--spin-us", "-1"], "--spin-us=-1: must be in [0, 1000000]"),
     (["--spin-us", "lots"], "--spin-us"),
@@ -242,6 +312,7 @@ def test_a_client_flooding_bad_input_gets_every_error_but_the_log_stays_bounded(
     (["--log-lines-per-s", "-1"], "--log-lines-per-s=-1: must be a number >= 0"),
     (["--log-lines-per-s", "nan"], "--log-lines-per-s=nan: must be a number >= 0"),
     (["--log-burst", "0"], "--log-burst=0: must be in [1, 1000000]"),
+    (["--max-unsent-reply-bytes", "-1"], "--max-unsent-reply-bytes=-1: must be >= 0"),
 ])
 def test_bad_server_flags_exit_2_naming_the_flag(flag, says):
     import subprocess

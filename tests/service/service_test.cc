@@ -121,6 +121,51 @@ TEST_CASE("Make, reset, step and close a pool") {
   CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
 }
 
+TEST_CASE("Over the unsent-reply cap, steps and resets are refused and change nothing") {
+  ServiceOptions options;
+  options.max_unsent_reply_bytes = 1000;
+  Service service(options);
+  Service twin(options);
+  const uint64_t pool = Call(&service, MakeRequest("SA", 6, 2)).make().pool_id();
+  REQUIRE(Call(&twin, MakeRequest("SA", 6, 2)).make().pool_id() == pool);
+  v1::Request reset = NewRequest(2);
+  reset.mutable_reset()->set_pool_id(pool);
+  v1::Request step = NewRequest(3);
+  step.mutable_step()->set_pool_id(pool);
+  SetActions(step.mutable_step()->mutable_actions(), 2, 6, 2, 0.5f);
+  REQUIRE(Call(&service, reset).status().code() == v1::OK);
+  REQUIRE(Call(&twin, reset).status().code() == v1::OK);
+
+  // The caller's count of what the client has not taken yet, as the socket loop passes it.
+  const auto call = [&service](const v1::Request& request, uint64_t unsent) {
+    const std::string bytes = request.SerializeAsString();
+    v1::Response response;
+    REQUIRE(response.ParseFromString(
+        service.Handle("client-a", bytes.data(), bytes.size(), 0, unsent)));
+    return response;
+  };
+  for (const v1::Request* request : {&step, &reset}) {
+    const v1::Response refused = call(*request, 1001);
+    CHECK(refused.status().code() == v1::RESOURCE_EXHAUSTED);
+    CHECK(refused.request_id() == request->request_id());
+    CHECK_THAT(refused.status().message(), Catch::Contains("1001 bytes") &&
+                                               Catch::Contains("cap of 1000") &&
+                                               Catch::Contains("--max-unsent-reply-bytes"));
+  }
+  // Small replies still go: the client can ask what is wrong and close its pools.
+  v1::Request stats = NewRequest(4);
+  stats.mutable_stats();
+  CHECK(call(stats, 1 << 30).status().code() == v1::OK);
+  CHECK(call(NewRequest(5), 1 << 30).status().code() == v1::PROTOCOL);  // no body: as ever
+  v1::Request hello = NewRequest(6);
+  hello.mutable_hello();
+  CHECK(call(hello, 1 << 30).status().code() == v1::OK);
+  // At the cap exactly it is not over it; the step is the twin's first too.
+  const v1::Response stepped = call(step, 1000);
+  REQUIRE(stepped.status().code() == v1::OK);
+  CHECK(stepped.step().SerializeAsString() == Call(&twin, step).step().SerializeAsString());
+}
+
 TEST_CASE("Stats say how long requests took to handle and replies to send") {
   Service service(ServiceOptions{});
   v1::Request stats = NewRequest();
