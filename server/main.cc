@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
   flags.Define("max-aircraft", "1000", "cap on aircraft per env");
   flags.Define("max-pools-per-client", "256", "cap on pools one client holds");
   flags.Define("max-request-bytes", "67108864", "larger requests get RESOURCE_EXHAUSTED");
+  flags.Define("max-queued-requests", "16",
+               "requests of one client queued in the server; further ones wait in the client");
   flags.Define("idle-timeout-s", "600", "pools unused this long are reclaimed");
   flags.Define("max-unsent-reply-bytes", "536870912",
                "a client whose replies the server still holds unsent beyond this (it is not "
@@ -54,8 +56,8 @@ int main(int argc, char** argv) {
     return 0;
   }
   atcsim::ServiceOptions options;
-  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent, spin_us,
-      log_burst;
+  long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent,
+      max_queued, spin_us, log_burst;
   double idle, log_rate;
   for (Status s :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
@@ -63,8 +65,9 @@ int main(int argc, char** argv) {
         flags.GetInt("max-pools-per-client", &max_pools),
         flags.GetInt("max-request-bytes", &max_bytes),
         flags.GetInt("max-unsent-reply-bytes", &max_unsent),
-        flags.GetDouble("idle-timeout-s", &idle), flags.GetInt("spin-us", &spin_us),
-        flags.GetDouble("log-lines-per-s", &log_rate), flags.GetInt("log-burst", &log_burst)}) {
+        flags.GetInt("max-queued-requests", &max_queued), flags.GetDouble("idle-timeout-s", &idle),
+        flags.GetInt("spin-us", &spin_us), flags.GetDouble("log-lines-per-s", &log_rate),
+        flags.GetInt("log-burst", &log_burst)}) {
     if (!s.ok()) {
       std::cerr << "atcsim-server: " << s.message() << "\n";
       return 2;
@@ -84,6 +87,7 @@ int main(int argc, char** argv) {
                          Range{"max-pools-per-client", double(max_pools), 1, kU32},
                          Range{"max-request-bytes", double(max_bytes), 1024, kNoMax},
                          Range{"max-unsent-reply-bytes", double(max_unsent), 0, kNoMax},
+                         Range{"max-queued-requests", double(max_queued), 1, 1000000},
                          Range{"spin-us", double(spin_us), 0, 1000000},
                          Range{"log-burst", double(log_burst), 1, 1000000}}) {
     if (r.value < r.min || r.value > r.max) {
@@ -114,6 +118,7 @@ int main(int argc, char** argv) {
   options.max_pools_per_client = static_cast<uint32_t>(max_pools);
   options.max_request_bytes = static_cast<uint64_t>(max_bytes);
   options.max_unsent_reply_bytes = static_cast<uint64_t>(max_unsent);
+  options.max_queued_requests = static_cast<int>(max_queued);
   options.idle_timeout_s = idle;
 
   // Responses of a few hundred KB are built every step: keep such blocks in the heap rather than

@@ -97,6 +97,10 @@ Server::Server(const ServiceOptions& options)
   // Replies to a client that vanished are dropped instead of blocking the loop.
   sockets_->router.set(zmq::sockopt::router_mandatory, 0);
   sockets_->router.set(zmq::sockopt::sndhwm, 10000);
+  // Requests are handled one at a time, so a short queue keeps the loop busy; an unbounded one
+  // (ZeroMQ's default is 1 000 messages a peer, each up to the hard limit above) let one client
+  // park gigabytes of requests in the server.
+  sockets_->router.set(zmq::sockopt::rcvhwm, options.max_queued_requests);
 }
 
 Server::~Server() = default;

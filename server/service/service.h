@@ -36,6 +36,9 @@ struct ServiceOptions {
   // Bytes of one client's replies that the server may still hold unsent (the client is not
   // reading them) before its step and reset requests are refused.
   uint64_t max_unsent_reply_bytes = 512ull << 20;
+  // Requests of one client that the socket queues in the server; while that many wait, ZeroMQ
+  // stops reading the client's connection, so the rest wait in the client (none are lost).
+  int max_queued_requests = 16;
 };
 
 // Serves requests from many clients, each identified by an opaque id (the ROUTER identity).

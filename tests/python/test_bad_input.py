@@ -302,6 +302,45 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
     lazy.close(0)
 
 
+def test_a_client_sending_faster_than_the_server_steps_queues_in_its_own_memory(server_factory):
+    """300 big step requests sent at once: the server queues --max-queued-requests of them and
+    stops reading the connection, so the rest wait in the client; every one is still answered,
+    in order."""
+    server = server_factory(extra_args=["--max-queued-requests", "16"])
+    eager = zmq.Context.instance().socket(zmq.DEALER)
+    eager.connect(server.endpoint)
+
+    def answer():
+        assert eager.poll(60000)
+        response = pb.Response()
+        response.ParseFromString(eager.recv_multipart()[0])
+        assert response.status.code == pb.OK, response.status
+        return response
+
+    def send(request_id, **body):
+        eager.send(pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id,
+                              **body).SerializeToString())
+
+    send(1000, make=pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=5),
+                                   num_envs=4096, base_seed=1))
+    pool_id = answer().make.pool_id
+    send(1001, reset=pb.ResetRequest(pool_id=pool_id))
+    answer()
+    step = step_request(pool_id, np.zeros((4096, 5, 2), np.float32))
+    payload = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=1, step=step)
+    request_mb = payload.ByteSize() / 1e6
+    rss_before = rss_mb(server.process.pid)
+    for request_id in range(1, 301):
+        payload.request_id = request_id
+        eager.send(payload.SerializeToString())
+    time.sleep(0.3)
+    grown = rss_mb(server.process.pid) - rss_before
+    assert grown < 300 * request_mb / 3, (grown, request_mb)  # unbounded, most would be here
+    for request_id in range(1, 301):
+        assert answer().request_id == request_id
+    eager.close(0)
+
+
 @pytest.mark.parametrize("flag, says", [
     (["--spin-us", "-1"], "--spin-us=-1: must be in [0, 1000000]"),
     (["--spin-us", "lots"], "--spin-us"),
@@ -313,6 +352,7 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
     (["--log-lines-per-s", "nan"], "--log-lines-per-s=nan: must be a number >= 0"),
     (["--log-burst", "0"], "--log-burst=0: must be in [1, 1000000]"),
     (["--max-unsent-reply-bytes", "-1"], "--max-unsent-reply-bytes=-1: must be >= 0"),
+    (["--max-queued-requests", "0"], "--max-queued-requests=0: must be in [1, 1000000]"),
 ])
 def test_bad_server_flags_exit_2_naming_the_flag(flag, says):
     import subprocess
