@@ -302,16 +302,18 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
     lazy.close(0)
 
 
-def test_a_client_sending_faster_than_the_server_steps_queues_in_its_own_memory(server_factory):
-    """300 big step requests sent at once: the server queues --max-queued-requests of them and
-    stops reading the connection, so the rest wait in the client; every one is still answered,
-    in order."""
+def test_a_client_sending_faster_than_the_server_steps_is_held_back_not_queued_in_the_server(
+        server_factory):
+    """Big step requests sent without waiting: the server queues --max-queued-requests of them
+    and stops reading the connection, so TCP pushes back and the client's own queue fills after a
+    few dozen (the server used to take a thousand); every request sent is answered, in order."""
     server = server_factory(extra_args=["--max-queued-requests", "16"])
     eager = zmq.Context.instance().socket(zmq.DEALER)
+    eager.setsockopt(zmq.SNDHWM, 4)
     eager.connect(server.endpoint)
 
     def answer():
-        assert eager.poll(60000)
+        assert eager.poll(120000)
         response = pb.Response()
         response.ParseFromString(eager.recv_multipart()[0])
         assert response.status.code == pb.OK, response.status
@@ -321,23 +323,34 @@ def test_a_client_sending_faster_than_the_server_steps_queues_in_its_own_memory(
         eager.send(pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id,
                               **body).SerializeToString())
 
-    send(1000, make=pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=5),
+    send(1000, make=pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=20),
                                    num_envs=4096, base_seed=1))
     pool_id = answer().make.pool_id
     send(1001, reset=pb.ResetRequest(pool_id=pool_id))
     answer()
-    step = step_request(pool_id, np.zeros((4096, 5, 2), np.float32))
+    step = step_request(pool_id, np.zeros((4096, 20, 2), np.float32))
     payload = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=1, step=step)
-    request_mb = payload.ByteSize() / 1e6
-    rss_before = rss_mb(server.process.pid)
-    for request_id in range(1, 301):
-        payload.request_id = request_id
-        eager.send(payload.SerializeToString())
-    time.sleep(0.3)
-    grown = rss_mb(server.process.pid) - rss_before
-    assert grown < 300 * request_mb / 3, (grown, request_mb)  # unbounded, most would be here
-    for request_id in range(1, 301):
-        assert answer().request_id == request_id
+    # Each takes the server tens of ms, so it falls behind at once. ~650 KB each: the kernel's
+    # socket buffers on the two sides hold ten or so, the server 16, the client 4. Replies are
+    # read as they come, so what counts is how far the sends get ahead of them, whatever the
+    # machine's speed.
+    sent, answered, ahead = 0, 0, 0
+    deadline = time.monotonic() + 1.5
+    while sent < 300 and time.monotonic() < deadline:
+        payload.request_id = sent + 1
+        try:
+            eager.send(payload.SerializeToString(), zmq.NOBLOCK)
+            sent += 1
+        except zmq.Again:
+            time.sleep(0.001)
+        while answered < sent and eager.poll(0):
+            answered += 1
+            assert answer().request_id == answered
+        ahead = max(ahead, sent - answered)
+    assert ahead < 100, ahead  # with ZeroMQ's default queue all 300 went in at once
+    while answered < sent:
+        answered += 1
+        assert answer().request_id == answered
     eager.close(0)
 
 
