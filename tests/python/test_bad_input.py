@@ -271,9 +271,11 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
         lazy.send(envelope.SerializeToString())
     with Connection(server.endpoint, timeout_s=10) as other:
         deadline = time.monotonic() + 120
-        while other.call("stats", pb.StatsRequest()).requests < 2 + 400 + 1:
+        asked = 1  # stats requests count themselves
+        while other.call("stats", pb.StatsRequest()).requests < 2 + 400 + asked:
             assert time.monotonic() < deadline
             time.sleep(0.05)
+            asked += 1
         grown = rss_mb(server.process.pid) - rss_before
         # Another client is served meanwhile.
         assert other.call("hello", pb.HelloRequest()).protocol_version == 1
