@@ -1,5 +1,6 @@
 // atcsim-server: serves atcsim environments over ZeroMQ + Protobuf (proto/atcsim/v1).
 #include <malloc.h>
+#include <sys/resource.h>
 
 #include <csignal>
 #include <cstdio>
@@ -16,6 +17,22 @@ namespace {
 std::atomic<bool> g_stop{false};
 
 void OnSignal(int) { g_stop.store(true); }
+
+// Raises the soft limit on open files to the hard one and returns the limit in force. Every client
+// holds a connection, and the usual soft limit of 1 024 capped the server at about a thousand
+// clients, the rest left waiting without an error on either side; the hard limit is usually far
+// higher, and raising the soft one needs no privilege.
+rlim_t RaiseOpenFileLimit() {
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0) return 0;
+  if (limit.rlim_cur < limit.rlim_max) {
+    rlimit raised = limit;
+    raised.rlim_cur = limit.rlim_max;
+    // An unlimited hard limit is refused for files (the kernel's nr_open caps it): keep the old.
+    if (setrlimit(RLIMIT_NOFILE, &raised) == 0) limit = raised;
+  }
+  return limit.rlim_cur;
+}
 
 }  // namespace
 
@@ -134,8 +151,10 @@ int main(int argc, char** argv) {
   }
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
-  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u\n", bound.c_str(),
-              options.threads, atcsim::kProtocolVersion);
+  const rlim_t open_files = RaiseOpenFileLimit();
+  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu\n",
+              bound.c_str(), options.threads, atcsim::kProtocolVersion,
+              static_cast<unsigned long long>(open_files));
   std::fflush(stdout);
   server.Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
   std::printf("atcsim-server stopped\n");

@@ -1,13 +1,17 @@
 """Many clients at once, clean shutdown, and reclamation of a killed client's pool."""
 
+import resource
 import subprocess
 import sys
 import threading
 import time
 
 import numpy as np
+import pytest
+import zmq
 
 import atcsim
+from atcsim import LocalServer
 from atcsim._proto import pb
 from atcsim.connection import Connection
 
@@ -41,6 +45,53 @@ def test_32_clients_step_at_once(server_factory):
         stats = c.call("stats", pb.StatsRequest())
     assert stats.pools == 0  # every client closed its pool
     assert stats.env_steps == 32 * 2 * 60
+
+
+def test_more_clients_than_the_usual_open_file_limit_are_all_served(tmp_path):
+    """Started with the common soft limit of 1 024 open files, the server raises it to the hard
+    limit, so 1 200 clients connected at once all get answers; before, the ones past about a
+    thousand waited without an error."""
+    from conftest import SERVER_BIN
+
+    clients = 1200
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard != resource.RLIM_INFINITY and hard < 4 * clients:
+        pytest.skip(f"the hard open-file limit ({hard}) leaves no room for {clients} clients")
+    # This process holds the clients' sockets (two descriptors each).
+    resource.setrlimit(resource.RLIMIT_NOFILE, (4 * clients, hard))
+    wrapper = tmp_path / "atcsim-server-1024"
+    wrapper.write_text(f'#!/bin/sh\nulimit -S -n 1024 && exec "{SERVER_BIN}" "$@"\n')
+    wrapper.chmod(0o755)
+    server = LocalServer(bind="tcp://127.0.0.1:0", binary=str(wrapper))
+    context = zmq.Context()
+    context.max_sockets = 2 * clients
+    sockets = []
+    try:
+        pid = server.process.pid
+        with open(f"/proc/{pid}/limits") as f:
+            line = next(line for line in f if line.startswith("Max open files"))
+        assert int(line.split()[3]) >= clients, line  # the soft limit, raised
+        hello = pb.Request(protocol_version=1, request_id=1, hello=pb.HelloRequest())
+        for _ in range(clients):
+            socket = context.socket(zmq.DEALER)
+            socket.setsockopt(zmq.LINGER, 0)
+            socket.connect(server.endpoint)
+            socket.send(hello.SerializeToString())
+            sockets.append(socket)
+        deadline = time.monotonic() + 60
+        answered = 0
+        for socket in sockets:
+            if socket.poll(max(1, int(1000 * (deadline - time.monotonic())))):
+                response = pb.Response()
+                response.ParseFromString(socket.recv())
+                answered += response.status.code == pb.OK
+        assert answered == clients
+    finally:
+        for socket in sockets:
+            socket.close()
+        context.term()
+        server.stop()
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
 
 
 CHILD = """
