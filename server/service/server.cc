@@ -61,34 +61,56 @@ zmq::message_t CountedMessage(size_t size, std::atomic<int64_t>* unsent) {
 }  // namespace
 
 struct Server::Sockets {
-  // Per client, the bytes of its replies that ZeroMQ still holds. Declared before the context,
-  // whose end frees the messages still queued, so the counters outlive them.
-  std::unordered_map<std::string, std::unique_ptr<std::atomic<int64_t>>> unsent;
+  // One client's replies that ZeroMQ still holds.
+  struct Replies {
+    std::atomic<int64_t> unsent{0};  // bytes; the free callbacks count them down
+    bool over_cap = false;           // logged as over --max-unsent-reply-bytes
+  };
+  // Per client. Declared before the context, whose end frees the messages still queued, so the
+  // counters outlive them.
+  std::unordered_map<std::string, std::unique_ptr<Replies>> replies;
   zmq::context_t context{1};
   zmq::socket_t router{context, zmq::socket_type::router};
 
-  // The client's counter, made on first use.
-  std::atomic<int64_t>* Unsent(const std::string& identity) {
-    std::unique_ptr<std::atomic<int64_t>>& counter = unsent[identity];
-    if (!counter) counter = std::make_unique<std::atomic<int64_t>>(0);
-    return counter.get();
+  // The client's entry, made on first use.
+  Replies* For(const std::string& identity) {
+    std::unique_ptr<Replies>& entry = replies[identity];
+    if (!entry) entry = std::make_unique<Replies>();
+    return entry.get();
   }
-  // What the client's counter says now (0 for a client without one).
-  uint64_t UnsentBytes(const std::string& identity) const {
-    auto it = unsent.find(identity);
-    if (it == unsent.end()) return 0;
-    return static_cast<uint64_t>(std::max<int64_t>(0, it->second->load(std::memory_order_acquire)));
+  // Bytes of the client's replies still held (0 for a client without an entry). Logs the client
+  // once each time it goes over `cap`, since the refusals themselves are only replies.
+  uint64_t UnsentBytes(const std::string& identity, uint64_t cap) {
+    auto it = replies.find(identity);
+    if (it == replies.end()) return 0;
+    Replies& entry = *it->second;
+    const uint64_t unsent =
+        static_cast<uint64_t>(std::max<int64_t>(0, entry.unsent.load(std::memory_order_acquire)));
+    if ((unsent > cap) != entry.over_cap) {
+      entry.over_cap = unsent > cap;
+      if (entry.over_cap) {
+        LogF(
+            "atcsim-server: client %s has %llu bytes of replies unsent, over "
+            "--max-unsent-reply-bytes=%llu: its steps and resets are refused until it reads them",
+            Hex(identity).c_str(), static_cast<unsigned long long>(unsent),
+            static_cast<unsigned long long>(cap));
+      }
+    }
+    return unsent;
   }
-  // Drops the counters at zero: no message of theirs is left for a callback to touch.
+  // Drops the entries at zero: no message of theirs is left for a callback to touch.
   void ForgetSent() {
-    for (auto it = unsent.begin(); it != unsent.end();) {
-      it = it->second->load(std::memory_order_acquire) == 0 ? unsent.erase(it) : std::next(it);
+    for (auto it = replies.begin(); it != replies.end();) {
+      it = it->second->unsent.load(std::memory_order_acquire) == 0 ? replies.erase(it)
+                                                                   : std::next(it);
     }
   }
 };
 
 Server::Server(const ServiceOptions& options)
-    : sockets_(std::make_unique<Sockets>()), service_(options) {
+    : sockets_(std::make_unique<Sockets>()),
+      service_(options),
+      max_unsent_reply_bytes_(options.max_unsent_reply_bytes) {
   // A hard guard far above the reply-with-an-error limit: zmq drops such peers before the
   // message is buffered whole.
   const int64_t hard_limit = static_cast<int64_t>(options.max_request_bytes) * 2 + (1 << 20);
@@ -177,7 +199,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
                     "expected one frame per request, got " + std::to_string(frames.size() - 1)));
     } else {
       reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now,
-                               sockets_->UnsentBytes(identity));
+                               sockets_->UnsentBytes(identity, max_unsent_reply_bytes_));
     }
     const double send_start = NowSeconds();
     try {
@@ -185,7 +207,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       // copied into its frame's message here, before anything else runs.
       const std::vector<TensorFrame>& pieces = service_.reply_frames();
       const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
-      std::atomic<int64_t>* unsent = sockets_->Unsent(identity);
+      std::atomic<int64_t>* unsent = &sockets_->For(identity)->unsent;
       router.send(zmq::buffer(identity), more);
       zmq::message_t head = CountedMessage(reply->size(), unsent);
       std::memcpy(head.data(), reply->data(), reply->size());

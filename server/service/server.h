@@ -33,6 +33,7 @@ class Server {
   struct Sockets;
   std::unique_ptr<Sockets> sockets_;
   Service service_;
+  const uint64_t max_unsent_reply_bytes_;
 };
 
 }  // namespace atcsim

@@ -297,6 +297,9 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
             assert "--max-unsent-reply-bytes" in message and str(cap) in message, message
             refused += 1
     assert stepped >= 1 and refused >= 200, (stepped, refused)
+    # The operator hears of it once, not once per refusal.
+    logged = [line for line in server.stderr_lines if "bytes of replies unsent" in line]
+    assert 1 <= len(logged) <= 3 and f"--max-unsent-reply-bytes={cap}" in logged[0], logged
     stats = call(1002, stats=pb.StatsRequest()).stats
     assert stats.env_steps == 256 * stepped  # the refused steps changed nothing
     out = call(1003, step=request).step  # read up: the client may step again
