@@ -16,7 +16,8 @@
    what of a round trip was the server's, and whether it bounds the throughput;
 5. the CPU time per request of each side (the server's loop and its ZeroMQ I/O thread, the
    Python client and its I/O thread) with two in flight, and the throughput the machine's cores
-   allow at that cost.
+   allow at that cost; beside it the pool's in-process step of the same batch on one thread
+   (atcsim-bench-core --pool-envs, same run).
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
                                              [--server-spin-us 200]
@@ -39,6 +40,7 @@ from atcsim._proto import pb
 from atcsim.connection import Connection
 
 BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
+BATCH_SIZES = (1, 16, 64, 256)  # envs per request in the throughput rows
 
 
 def percentiles(samples_ns):
@@ -266,11 +268,17 @@ def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None):
 
 
 def core_speed(seconds):
+    """The in-process figures of atcsim-bench-core in this run: the env's agent-steps per second
+    (SA M=20 N=4, one thread) and the pool's microseconds per batched step by batch size."""
     out = subprocess.run([str(BUILD / "atcsim-bench-core"), "--envs", "SA", "--aircraft", "20",
-                          "--neighbours", "4", "--seconds", str(seconds)],
+                          "--neighbours", "4", "--seconds", str(seconds),
+                          "--pool-envs", ",".join(str(n) for n in BATCH_SIZES)],
                          capture_output=True, text=True, check=True).stdout
-    line = [l for l in out.splitlines() if l.startswith("SA ")][0]
-    return float(re.split(r"\s+", line.strip())[2]) * 1e6
+    lines = out.splitlines()
+    line = [l for l in lines if l.startswith("SA ")][0]
+    pool_at = next(i for i, l in enumerate(lines) if l.startswith("pool step"))
+    pool_us = {int(f[0]): float(f[2]) for f in (l.split() for l in lines[pool_at + 2:]) if f}
+    return float(re.split(r"\s+", line.strip())[2]) * 1e6, pool_us
 
 
 def main():
@@ -339,7 +347,7 @@ def main():
             for label, (handle, send) in zip(("sleeping", "spinning"), server_us):
                 print(f"  {label} server's own time per step (its stats, mean): handle "
                       f"{handle:5.1f} us + send {send:5.1f} us")
-        core = core_speed(1.0)
+        core, pool_us = core_speed(1.0)
         # A server per thread count: a second worker pays on some machines (its half of a big
         # batch fits its own core's cache) and not on others.
         servers = {t: server if t == args.threads else
@@ -351,7 +359,7 @@ def main():
             print(f"  {'envs/request':>12} {'threads':>7} {'sync':>8} {'2 in flight':>12} "
                   f"{'best/core':>10}   server us (busy): sync, 2 in flight")
             cpu_rows = []
-            for n in (1, 16, 64, 256):
+            for n in BATCH_SIZES:
                 for threads, endpoint_server in servers.items():
                     endpoint, pid = endpoint_server.endpoint, endpoint_server.process.pid
                     sync, sync_us, sync_busy, _, _ = throughput(endpoint, n, args.seconds, False)
@@ -371,13 +379,17 @@ def main():
                 print(f"\nCPU per request with two in flight (us, from /proc; every thread of both "
                       f"processes shares the {cores} cores, which bounds the figure):")
                 print(f"  {'envs/request':>12} {'threads':>7} {'server':>7} {'srv io':>7} "
-                      f"{'client':>7} {'cli io':>7} {'total':>7}   {'got':>6} {'cores allow':>11}")
+                      f"{'client':>7} {'cli io':>7} {'total':>7}   {'got':>6} {'cores allow':>11}"
+                      f"   {'pool step':>9}")
                 for n, threads, piped, cpu_us, per_request in cpu_rows:
                     total = sum(cpu_us.values())
                     bound = per_request / (total * 1e-6 / cores) if total > 0 else float("inf")
                     print(f"  {n:>12} {threads:>7} " +
                           " ".join(f"{cpu_us[g]:7.1f}" for g in CpuClock.GROUPS) +
-                          f" {total:7.1f}   {piped / 1e6:5.2f}M {bound / 1e6:10.2f}M")
+                          f" {total:7.1f}   {piped / 1e6:5.2f}M {bound / 1e6:10.2f}M"
+                          f"   {pool_us[n]:9.1f}")
+                print("  (pool step: atcsim-bench-core's in-process step of that many envs on one "
+                      "thread, us; the server column less it is what serving a request adds)")
         finally:
             for extra in servers.values():
                 if extra is not server:

@@ -3,8 +3,12 @@
 // run, a naive all-pairs kinematics loop (move + count pairs) as the floor to compare against.
 // Every figure is the best of --repeats runs of --seconds each: on a shared machine other tenants
 // only ever slow a run down, so the best run is the least disturbed one.
+// Then the pool's batched step (SA, M = 20, N = 4, autoresets and the batch's output arrays
+// included) for a few batch sizes: what the server's step costs before any protocol, beside the
+// client bench's CPU time per request.
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
+//                          [--pool-envs 1,16,64,256 | none]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -15,6 +19,8 @@
 
 #include "server/core/rng.h"
 #include "server/env/env.h"
+#include "server/pool/pool.h"
+#include "server/pool/thread_pool.h"
 #include "server/tools/run_episode.h"
 
 namespace atcsim {
@@ -103,6 +109,43 @@ double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budg
   return agent_steps / elapsed;
 }
 
+// Agent-steps per second of one pool of `num_envs` SA envs (M = 20, N = 4) stepped on one
+// thread, every env stepping (and autoresetting) in every call; *us_per_step gets the
+// microseconds per call.
+double PoolAgentStepsPerSecond(int num_envs, double budget_s, double* us_per_step) {
+  EnvConfig c;
+  MakeEnvConfig("SA", &c);
+  c.scenario.num_aircraft = 20;
+  c.num_neighbours = 4;
+  std::unique_ptr<Pool> pool;
+  Status s = Pool::Create(c, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool);
+  ThreadPool threads(1);
+  BatchResult out;
+  if (s.ok()) s = pool->Reset({}, ResetSpec{}, &threads, &out);
+  if (!s.ok()) {
+    std::fprintf(stderr, "%s\n", s.ToString().c_str());
+    return 0;
+  }
+  Rng rng(1);
+  const size_t per_step = static_cast<size_t>(num_envs) * 20 * pool->spec().action_dim;
+  std::vector<float> actions(per_step * 8);
+  for (float& a : actions) a = static_cast<float>(rng.Uniform(-1, 1));
+  long long agent_steps = 0, k = 0;
+  const auto t0 = Clock::now();
+  double elapsed = 0;
+  while (elapsed < budget_s) {
+    s = pool->Step({}, actions.data() + (k++ % 8) * per_step, per_step, &threads, &out);
+    if (!s.ok()) {
+      std::fprintf(stderr, "%s\n", s.ToString().c_str());
+      return 0;
+    }
+    for (uint8_t a : out.active) agent_steps += a;
+    elapsed = Seconds(t0, Clock::now());
+  }
+  *us_per_step = elapsed / k * 1e6;
+  return agent_steps / elapsed;
+}
+
 std::vector<std::string> SplitList(const std::string& text) {
   std::vector<std::string> out;
   std::stringstream ss(text);
@@ -117,6 +160,7 @@ int Main(int argc, char** argv) {
   std::vector<std::string> envs = EnvNames();
   std::vector<int> counts = {10, 15, 20, 100, 1000};
   std::vector<int> neighbours = {2, 4, 8, 12};
+  std::vector<int> pool_envs = {1, 16, 64, 256};
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seconds")) {
       budget = std::atof(argv[i + 1]);
@@ -128,6 +172,12 @@ int Main(int argc, char** argv) {
       neighbours.clear();
       for (const std::string& v : SplitList(argv[i + 1]))
         neighbours.push_back(std::atoi(v.c_str()));
+    } else if (!std::strcmp(argv[i], "--pool-envs")) {
+      pool_envs.clear();
+      if (std::strcmp(argv[i + 1], "none")) {
+        for (const std::string& v : SplitList(argv[i + 1]))
+          pool_envs.push_back(std::atoi(v.c_str()));
+      }
     } else if (!std::strcmp(argv[i], "--aircraft")) {
       counts.clear();
       for (const std::string& v : SplitList(argv[i + 1])) counts.push_back(std::atoi(v.c_str()));
@@ -149,6 +199,7 @@ int Main(int argc, char** argv) {
     naive.push_back(best);
     std::printf("  M=%-5d %8.2f\n", m, naive.back() / 1e6);
   }
+  bool failed = false;  // a cell whose env or pool could not be built or stepped
   std::printf("\n%-5s %-6s", "env", "M");
   for (int n : neighbours) std::printf("   N=%-3d  (x naive)", n);
   std::printf("\n");
@@ -160,13 +211,29 @@ int Main(int argc, char** argv) {
         for (int r = 0; r < repeats; ++r) {
           rate = std::max(rate, EnvAgentStepsPerSecond(name, counts[mi], n, budget));
         }
+        failed |= rate <= 0;
         std::printf(" %8.2f (%5.2fx)   ", rate / 1e6, rate / naive[mi]);
       }
       std::printf("\n");
       std::fflush(stdout);
     }
   }
-  return 0;
+  if (!pool_envs.empty()) {
+    std::printf("\npool step, SA M=20 N=4, one thread (autoresets and batch outputs included):\n");
+    std::printf("  %6s %20s %12s\n", "envs", "agent-steps/s (M)", "us per step");
+    for (int n : pool_envs) {
+      double rate = 0, us = 0;
+      for (int r = 0; r < repeats; ++r) {
+        double us_run = 0;
+        const double rate_run = PoolAgentStepsPerSecond(n, budget, &us_run);
+        if (rate_run > rate) rate = rate_run, us = us_run;
+      }
+      failed |= rate <= 0;
+      std::printf("  %6d %20.2f %12.1f\n", n, rate / 1e6, us);
+      std::fflush(stdout);
+    }
+  }
+  return failed ? 1 : 0;
 }
 
 }  // namespace
