@@ -121,7 +121,7 @@ if(ATCSIM_BUILD_TESTS)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
-      env/env_test pool/thread_pool_test pool/pool_test service/codec_test service/log_test
+      env/env_test pool/float_array_test pool/thread_pool_test pool/pool_test service/codec_test service/log_test
       service/service_test service/server_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)

@@ -67,7 +67,7 @@ Status Pool::ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32
 void Pool::PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const {
   const size_t b = ids.size(), a = spec().num_agents, d = spec().obs_dim;
   out->env_ids = ids;
-  out->obs.resize(b * a * d);
+  out->obs.Resize(b * a * d, b * a * d * sizeof(float) + out->obs_tail_bytes);
   out->reward.resize(b * a);
   out->terminated.resize(b * a);
   out->truncated.resize(b * a);

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "server/env/env.h"
+#include "server/pool/float_array.h"
 #include "server/pool/thread_pool.h"
 
 namespace atcsim {
@@ -24,10 +25,11 @@ struct FinishedEpisode {
 
 // Output of one batched call, for B envs in request order. The service keeps one per pool and
 // reuses it across calls, so its large arrays are allocated once (small per-call bookkeeping,
-// such as the resolved env ids, is still allocated per call).
+// such as the resolved env ids, is still allocated per call). A reply may take the observations'
+// block over (FloatArray::Release); the next call then allocates a new one.
 struct BatchResult {
   std::vector<uint32_t> env_ids;
-  std::vector<float> obs;                 // [B, A, obs_dim]
+  FloatArray obs;                         // [B, A, obs_dim]
   std::vector<float> reward;              // [B, A]
   std::vector<uint8_t> terminated;        // [B, A]
   std::vector<uint8_t> truncated;         // [B, A]
@@ -36,6 +38,9 @@ struct BatchResult {
   std::vector<uint8_t> autoreset;         // [B]
   std::vector<double> state;              // [B, A, 4] x, y, heading, present (with_state only)
   std::vector<FinishedEpisode> episodes;  // in request order
+  // Bytes the owner wants free behind the observations in their block (set once; the pool
+  // leaves it alone): room to pack the other arrays there for a reply that sends the block.
+  size_t obs_tail_bytes = 0;
 };
 
 // How a Reset picks scenarios; at most one of seeds / scenario set is given.

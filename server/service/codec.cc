@@ -3,6 +3,7 @@
 #include <cassert>
 #include <cstring>
 #include <initializer_list>
+#include <type_traits>
 
 namespace atcsim {
 namespace {
@@ -16,9 +17,11 @@ class TensorPlacer {
   TensorPlacer(TensorLayout layout, std::vector<TensorFrame>* frames)
       : layout_(layout), frames_(frames) {}
 
-  template <typename T>
-  void Fill(v1::DType dtype, std::initializer_list<int64_t> shape, const std::vector<T>& data,
+  // `data`: a std::vector or FloatArray.
+  template <typename Array>
+  void Fill(v1::DType dtype, std::initializer_list<int64_t> shape, const Array& data,
             v1::Tensor* out) {
+    using T = std::remove_cv_t<std::remove_pointer_t<decltype(data.data())>>;
     out->set_dtype(dtype);
     out->clear_shape();
     for (int64_t d : shape) out->add_shape(d);
@@ -126,8 +129,7 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
   }
 }
 
-void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out) {
-  size_t written = 0;
+void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out, size_t written) {
   for (const TensorFrame* piece = begin; piece != end; ++piece) {
     std::memset(out + written, 0, piece->offset - written);
     std::memcpy(out + piece->offset, piece->data, piece->size);

@@ -42,8 +42,10 @@ inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
 inline constexpr size_t kPackedAlignment = 16;
 
 // Writes the pieces [begin, end) of one frame, in offset order, into `out` (as long as the last
-// piece's end), the gaps between them zero.
-void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out);
+// piece's end), the gaps between them zero; the first `written` bytes of `out` are already
+// filled (the pieces start at or after them).
+void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out,
+                      size_t written = 0);
 
 // Empties a batch for BatchToProto to refill, keeping its tensors and their buffers (Clear()
 // would free and later reallocate every one: a fifth of a small step's time).

@@ -58,6 +58,36 @@ zmq::message_t CountedMessage(size_t size, std::atomic<int64_t>* unsent) {
   }
 }
 
+// A block the service handed over (TakeFrameBlock), sent without a copy and counted like a
+// CountedMessage's payload; the hint carries the counter and the size.
+struct CountedBlock {
+  std::atomic<int64_t>* unsent;
+  size_t size;
+};
+
+void FreeCountedBlock(void* data, void* hint) {
+  const CountedBlock counted = *static_cast<CountedBlock*>(hint);
+  delete static_cast<CountedBlock*>(hint);
+  FreeFloatBlock(data);
+  // As in FreeCounted, the counter is the last thing touched.
+  counted.unsent->fetch_sub(static_cast<int64_t>(counted.size), std::memory_order_release);
+}
+
+zmq::message_t CountedBlockMessage(void* block, size_t size, std::atomic<int64_t>* unsent) {
+  CountedBlock* counted = new (std::nothrow) CountedBlock{unsent, size};
+  if (counted == nullptr) {
+    FreeFloatBlock(block);
+    throw std::bad_alloc();
+  }
+  unsent->fetch_add(static_cast<int64_t>(size), std::memory_order_relaxed);
+  try {
+    return zmq::message_t(block, size, &FreeCountedBlock, counted);
+  } catch (...) {
+    FreeCountedBlock(block, counted);
+    throw;
+  }
+}
+
 }  // namespace
 
 struct Server::Sockets {
@@ -204,7 +234,8 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
     const double send_start = NowSeconds();
     try {
       // The pieces point into the pool's result, which the next Handle may overwrite: each is
-      // copied into its frame's message here, before anything else runs.
+      // copied into its frame's message here, before anything else runs, unless the service
+      // hands over a block that holds the frame whole.
       const std::vector<TensorFrame>& pieces = service_.reply_frames();
       const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
       std::atomic<int64_t>* unsent = &sockets_->For(identity)->unsent;
@@ -215,8 +246,15 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       for (size_t first = 0; first < pieces.size();) {
         size_t last = first;  // the pieces [first, last] make one frame
         while (last + 1 < pieces.size() && pieces[last + 1].frame == pieces[first].frame) ++last;
-        zmq::message_t frame = CountedMessage(pieces[last].offset + pieces[last].size, unsent);
-        WriteFramePieces(&pieces[first], &pieces[last] + 1, static_cast<char*>(frame.data()));
+        size_t block_bytes = 0;
+        void* block = service_.TakeFrameBlock(pieces[first].frame, &block_bytes);
+        zmq::message_t frame;
+        if (block != nullptr) {
+          frame = CountedBlockMessage(block, block_bytes, unsent);
+        } else {
+          frame = CountedMessage(pieces[last].offset + pieces[last].size, unsent);
+          WriteFramePieces(&pieces[first], &pieces[last] + 1, static_cast<char*>(frame.data()));
+        }
         first = last + 1;
         router.send(frame, first < pieces.size() ? more : zmq::send_flags::dontwait);
       }

@@ -44,9 +44,10 @@ void Service::DetachBatch() {
   if (response_.has_reset()) (void)response_.unsafe_arena_release_reset();
 }
 
-void Service::ReplyBatch(const PoolEntry& entry, bool reset) {
+void Service::ReplyBatch(PoolEntry& entry, bool reset) {
   ClearBatchKeepingBuffers(&batch_);
   BatchToProto(entry.result, entry.pool->spec(), &batch_, entry.layout, &reply_frames_);
+  KeepFrameInObsBlock(&entry.result);
   if (reset) {
     response_.unsafe_arena_set_allocated_reset(&batch_);
   } else {
@@ -54,9 +55,33 @@ void Service::ReplyBatch(const PoolEntry& entry, bool reset) {
   }
 }
 
+void Service::KeepFrameInObsBlock(BatchResult* result) {
+  if (reply_frames_.empty() || reply_frames_[0].data != result->obs.data() ||
+      reply_frames_[0].offset != 0) {
+    return;
+  }
+  size_t last = 0;  // the pieces [0, last] make the frame
+  while (last + 1 < reply_frames_.size() && reply_frames_[last + 1].frame == reply_frames_[0].frame)
+    ++last;
+  const size_t bytes = reply_frames_[last].offset + reply_frames_[last].size;
+  if (bytes > result->obs.capacity_bytes()) return;  // no room reserved: the caller copies
+  WriteFramePieces(reply_frames_.data() + 1, reply_frames_.data() + last + 1,
+                   reinterpret_cast<char*>(result->obs.data()), reply_frames_[0].size);
+  reply_block_frame_ = reply_frames_[0].frame;
+  reply_block_bytes_ = bytes;
+  reply_block_.reset(result->obs.Release());
+}
+
+void* Service::TakeFrameBlock(uint32_t frame, size_t* bytes) {
+  if (!reply_block_ || frame != reply_block_frame_) return nullptr;
+  *bytes = reply_block_bytes_;
+  return reply_block_.release();
+}
+
 const std::string& Service::ErrorResponse(uint64_t request_id, const Status& status) {
   ++errors_;
   reply_frames_.clear();
+  reply_block_.reset();
   DetachBatch();
   response_.Clear();
   response_.set_request_id(request_id);
@@ -103,6 +128,7 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
                    " (--max-unsent-reply-bytes): read them before stepping or resetting again"));
   }
   reply_frames_.clear();
+  reply_block_.reset();
   DetachBatch();
   // Not Clear(), which frees the status and its message string only to make them again below.
   // Every field of Response is reset here: a new one must be added.
@@ -171,6 +197,14 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   entry.layout = req.packed_tensors()  ? TensorLayout::kPacked
                  : req.tensor_frames() ? TensorLayout::kLargeFrames
                                        : TensorLayout::kInline;
+  if (entry.layout == TensorLayout::kPacked) {
+    // Room behind the observations for the rest of a packed blob of the whole pool (an upper
+    // bound for any subset), so that KeepFrameInObsBlock can send the blob from their block.
+    const size_t slots = size_t{req.num_envs()} * entry.pool->spec().num_agents;
+    entry.result.obs_tail_bytes = slots * (sizeof(float) + 4) + req.num_envs() +
+                                  (req.with_state() ? slots * 4 * sizeof(double) : 0) +
+                                  8 * kPackedAlignment;
+  }
   entry.last_used_s = now_s;
   return Status::Ok();
 }

@@ -64,6 +64,12 @@ class Service {
   // was a batch of a tensor_frames or packed_tensors pool); valid until the next call.
   const std::vector<TensorFrame>& reply_frames() const { return reply_frames_; }
 
+  // The block that already holds frame `frame` of the last reply whole (its pieces in
+  // reply_frames() point into it), for a zero-copy send: the caller owns it from here, frees it
+  // with FreeFloatBlock, and gets its length in *bytes. Null where the caller must assemble the
+  // frame from the pieces.
+  void* TakeFrameBlock(uint32_t frame, size_t* bytes);
+
   // Adds time the caller spent sending a reply to the stats' send_s.
   void AddSendSeconds(double seconds) { send_s_ += seconds; }
 
@@ -94,7 +100,11 @@ class Service {
   void FillStats(v1::StatsResponse* out, double now_s) const;
   // Fills batch_ and lends it to response_ (the response Dispatch fills) as the reset or step
   // body.
-  void ReplyBatch(const PoolEntry& entry, bool reset);
+  void ReplyBatch(PoolEntry& entry, bool reset);
+  // Where the reply's first frame starts with the observations and their block has room for
+  // the rest of it, writes the rest there and moves the block to reply_block_ (the pool
+  // allocates a new one at its next call): a big reply is then not copied into a frame.
+  void KeepFrameInObsBlock(BatchResult* result);
   // Takes batch_ back from response_, which must never free it.
   void DetachBatch();
 
@@ -117,6 +127,12 @@ class Service {
   v1::Batch batch_;  // the body of every reset and step reply, lent to response_
   std::string serialized_;
   std::vector<TensorFrame> reply_frames_;
+  struct FreeBlock {
+    void operator()(void* block) const { FreeFloatBlock(block); }
+  };
+  std::unique_ptr<void, FreeBlock> reply_block_;  // see TakeFrameBlock
+  uint32_t reply_block_frame_ = 0;
+  size_t reply_block_bytes_ = 0;
   std::vector<float> actions_;  // the step being decoded
 };
 

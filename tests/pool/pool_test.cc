@@ -1,6 +1,7 @@
 #include "server/pool/pool.h"
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstring>
 
 #include "server/core/rng.h"
@@ -105,7 +106,7 @@ TEST_CASE("Pool calls are all-or-nothing") {
   std::vector<float> a(4 * 5 * 2, -1.0f);
   CHECK(pool->Step({}, a.data(), a.size(), &tp, &r).code() == StatusCode::kFailedPrecondition);
   REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
-  const std::vector<float> obs = r.obs;
+  const std::vector<float> obs = r.obs.ToVector();
   SECTION("one bad action refuses the batch") {
     a[4 * 5 * 2 - 1] = NAN;
     Status s = pool->Step({}, a.data(), a.size(), &tp, &r);
@@ -130,7 +131,7 @@ TEST_CASE("Pool calls are all-or-nothing") {
     rs.scenario_indices = {0, 1, 2, 1000};
     CHECK_THAT(pool->Reset({}, rs, &tp, &r).message(), Catch::Contains("scenario_indices[3]"));
   }
-  CHECK(r.obs == obs);  // the output buffers were not touched either
+  CHECK(r.obs.ToVector() == obs);  // the output buffers were not touched either
 }
 
 TEST_CASE("Reset to the test set gives the set's scenarios") {
@@ -154,6 +155,45 @@ TEST_CASE("Pool creation refuses bad configs and unmeetable densities") {
   CHECK(Pool::Create(Config("SA", 300), 1, {}, 0, false, &pool).code() == StatusCode::kUnavailable);
   CHECK(Pool::Create(Config("SA", 5), 2, {1}, 0, false, &pool).code() ==
         StatusCode::kInvalidArgument);
+}
+
+TEST_CASE("Every call writes every observation, so a handed-over block needs no zeroing") {
+  // The service sends the observations' block and the pool's next call gets an uninitialised
+  // one (FloatArray does not zero it): a value left unwritten would leak an older reply's bytes.
+  // Here the second pool's block is replaced by one full of NaN before every call, and its
+  // results must equal those of a pool that keeps its block.
+  ThreadPool tp(1);
+  for (const std::string& name : EnvNames()) {
+    INFO(name);
+    std::unique_ptr<Pool> kept, replaced;
+    REQUIRE(Pool::Create(Config(name, 10), 4, {}, 9, false, &kept).ok());
+    REQUIRE(Pool::Create(Config(name, 10), 4, {}, 9, false, &replaced).ok());
+    BatchResult a, b;
+    b.obs_tail_bytes = 64;
+    auto poison = [&b](size_t n) {
+      FreeFloatBlock(b.obs.Release());
+      b.obs.Resize(n, n * sizeof(float) + b.obs_tail_bytes);
+      for (size_t i = 0; i < n; ++i) b.obs[i] = NAN;
+    };
+    const size_t n = 4 * kept->spec().num_agents * kept->spec().obs_dim;
+    REQUIRE(kept->Reset({}, ResetSpec{}, &tp, &a).ok());
+    poison(n);
+    REQUIRE(replaced->Reset({}, ResetSpec{}, &tp, &b).ok());
+    CHECK(std::memcmp(a.obs.data(), b.obs.data(), n * sizeof(float)) == 0);
+    Rng rng(5);
+    std::vector<float> actions(4 * kept->spec().num_agents * kept->spec().action_dim);
+    int autoresets = 0;
+    for (int step = 0; step < 400; ++step) {  // every env ends an episode by then
+      for (float& x : actions) x = static_cast<float>(rng.Uniform(-1, 1));
+      REQUIRE(kept->Step({}, actions.data(), actions.size(), &tp, &a).ok());
+      poison(n);
+      REQUIRE(replaced->Step({}, actions.data(), actions.size(), &tp, &b).ok());
+      REQUIRE(b.obs.size() == n);
+      REQUIRE(std::memcmp(a.obs.data(), b.obs.data(), n * sizeof(float)) == 0);
+      for (uint8_t r : a.autoreset) autoresets += r;
+    }
+    CHECK(autoresets > 0);  // the reset path wrote into a poisoned block too
+  }
 }
 
 }  // namespace

@@ -249,6 +249,18 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
       blob.append(static_cast<const char*>(piece.data), piece.size);
     }
     CHECK((blob.size() < kTensorFrameMinBytes) == (envs == 3));
+    // A frame's worth is handed over in the observations' block, already assembled, once.
+    size_t block_bytes = 0;
+    void* block = service.TakeFrameBlock(1, &block_bytes);
+    if (envs == 16) {
+      REQUIRE(block != nullptr);
+      CHECK(block_bytes == blob.size());
+      CHECK(std::memcmp(block, blob.data(), blob.size()) == 0);
+      CHECK(service.TakeFrameBlock(1, &block_bytes) == nullptr);
+      FreeFloatBlock(block);
+    } else {
+      CHECK(block == nullptr);
+    }
     const std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>> tensors = {
         {&g.obs(), &w.obs()},
         {&g.reward(), &w.reward()},
@@ -304,7 +316,9 @@ TEST_CASE("A steady stream of steps allocates only the parsed request's actions 
     REQUIRE(response.ParseFromString(reply));
     REQUIRE(response.status().code() == v1::OK);
     // A finished episode's metrics and an autoreset's scenario do allocate; every such step
-    // carries episode metrics (an autoreset those of the episode it closes).
+    // carries episode metrics (an autoreset those of the episode it closes). With frames, the
+    // observations' block goes with the reply and the next step mallocs a new one (not counted
+    // here: the server's frame message it replaces was a malloc too).
     if (k < 5 || response.step().episodes_size() > 0) continue;
     INFO("step " << k << ", layout " << layout);
     CHECK(g_allocations <= 1);
@@ -342,6 +356,23 @@ TEST_CASE("A tensor_frames pool sends big tensors out of band, byte for byte the
   CHECK(std::memcmp(frame.data, want.data(), want.size()) == 0);
   CHECK(framed_reset.reset().reward().frame() == 0);  // small tensors stay inline
   CHECK(framed_reset.reset().reward().data() == inline_reset.reset().reward().data());
+  size_t block_bytes = 0;
+  CHECK(service.TakeFrameBlock(2, &block_bytes) == nullptr);  // no such frame
+  void* block = service.TakeFrameBlock(1, &block_bytes);      // the observations' block
+  REQUIRE(block != nullptr);
+  CHECK(block_bytes == want.size());
+  CHECK(std::memcmp(block, want.data(), want.size()) == 0);
+  FreeFloatBlock(block);
+  // The pool's next reply is built in a new block; both pools reset to their next seeds.
+  REQUIRE(Call(&service, reset).status().code() == v1::OK);
+  block = service.TakeFrameBlock(1, &block_bytes);
+  REQUIRE(block != nullptr);
+  reset.mutable_reset()->set_pool_id(inline_pool);
+  inline_reset = Call(&service, reset);
+  REQUIRE(inline_reset.status().code() == v1::OK);
+  REQUIRE(block_bytes == inline_reset.reset().obs().data().size());
+  CHECK(std::memcmp(block, inline_reset.reset().obs().data().data(), block_bytes) == 0);
+  FreeFloatBlock(block);
 
   // Errors and small replies carry no frames.
   v1::Request bad = NewRequest();

@@ -1,0 +1,83 @@
+// A float array in one heap block that another owner can take over whole. The pool writes a
+// batch's observations into one; a zero-copy send then takes the block (with the batch's other
+// outputs written behind the floats) instead of copying 190 KB per 64-env reply.
+#ifndef ATCSIM_SERVER_POOL_FLOAT_ARRAY_H_
+#define ATCSIM_SERVER_POOL_FLOAT_ARRAY_H_
+
+#include <cstddef>
+#include <cstdlib>
+#include <new>
+#include <vector>
+
+namespace atcsim {
+
+// Frees a block that FloatArray::Release handed over.
+inline void FreeFloatBlock(void* block) { std::free(block); }
+
+// Owns `size()` floats at the start of a block of `capacity_bytes()` bytes (16-byte aligned, as
+// malloc returns it). Unlike std::vector, a new block's values are not zeroed: whoever resizes
+// it writes every element, and Release hands the block over without copying it.
+class FloatArray {
+ public:
+  FloatArray() = default;
+  FloatArray(const FloatArray&) = delete;
+  FloatArray& operator=(const FloatArray&) = delete;
+  // Moves the block; `other` is left empty.
+  FloatArray(FloatArray&& other) noexcept
+      : data_(other.data_), size_(other.size_), capacity_bytes_(other.capacity_bytes_) {
+    other.data_ = nullptr;
+    other.size_ = other.capacity_bytes_ = 0;
+  }
+  // Frees the block, if it still has one.
+  ~FloatArray() { FreeFloatBlock(data_); }
+
+  // Number of floats.
+  size_t size() const { return size_; }
+  // Whether it holds no floats.
+  bool empty() const { return size_ == 0; }
+  // Bytes of the block from data(); at least size() * sizeof(float).
+  size_t capacity_bytes() const { return capacity_bytes_; }
+  // The floats (null while there is no block).
+  float* data() { return data_; }
+  const float* data() const { return data_; }
+  float& operator[](size_t i) { return data_[i]; }
+  const float& operator[](size_t i) const { return data_[i]; }
+  const float* begin() const { return data_; }
+  const float* end() const { return data_ + size_; }
+
+  // Makes the array `n` floats in a block of at least max(min_bytes, n * sizeof(float)) bytes,
+  // so that a caller can put more data behind the floats. Keeps the block, and so the values, if
+  // it is big enough; otherwise the values are unspecified.
+  void Resize(size_t n, size_t min_bytes = 0) {
+    const size_t bytes = n * sizeof(float) > min_bytes ? n * sizeof(float) : min_bytes;
+    if (bytes > capacity_bytes_) {
+      void* block = std::malloc(bytes);
+      if (block == nullptr) throw std::bad_alloc();
+      FreeFloatBlock(data_);
+      data_ = static_cast<float*>(block);
+      capacity_bytes_ = bytes;
+    }
+    size_ = n;
+  }
+
+  // Hands the block over (free it with FreeFloatBlock) and leaves the array empty, with no
+  // block; null if it had none.
+  void* Release() {
+    void* block = data_;
+    data_ = nullptr;
+    size_ = capacity_bytes_ = 0;
+    return block;
+  }
+
+  // The values as a vector (tests and tools).
+  std::vector<float> ToVector() const { return std::vector<float>(begin(), end()); }
+
+ private:
+  float* data_ = nullptr;
+  size_t size_ = 0;
+  size_t capacity_bytes_ = 0;
+};
+
+}  // namespace atcsim
+
+#endif  // ATCSIM_SERVER_POOL_FLOAT_ARRAY_H_
