@@ -38,8 +38,8 @@ endif()
 # operations round like scalar ones (scripts/test.sh compares a v3 build's digest with a baseline
 # one's). "auto" picks v3 when the configuring machine runs it; build portable binaries, e.g. a
 # Docker image for other hosts, with -DATCSIM_X86_LEVEL=none.
-set(ATCSIM_X86_LEVEL "auto" CACHE STRING "x86-64 level: auto, none, v2, v3 or v4")
-set_property(CACHE ATCSIM_X86_LEVEL PROPERTY STRINGS auto none v2 v3 v4)
+set(ATCSIM_X86_LEVEL "auto" CACHE STRING "x86-64 level: auto, none, v2 or v3")
+set_property(CACHE ATCSIM_X86_LEVEL PROPERTY STRINGS auto none v2 v3)
 set(ATCSIM_X86_LEVEL_USED none)
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
   if(ATCSIM_X86_LEVEL STREQUAL "auto")
@@ -50,10 +50,14 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
     if(_v3_compiles AND _v3_runs EQUAL 0)
       set(ATCSIM_X86_LEVEL_USED v3)
     endif()
-  elseif(ATCSIM_X86_LEVEL MATCHES "^v[234]$")
+  elseif(ATCSIM_X86_LEVEL MATCHES "^v[23]$")
     set(ATCSIM_X86_LEVEL_USED ${ATCSIM_X86_LEVEL})
+  elseif(ATCSIM_X86_LEVEL STREQUAL "v4")
+    # Eigen refuses AVX-512 without FMA, and FMA would change the bits (-mno-fma below).
+    message(FATAL_ERROR "ATCSIM_X86_LEVEL=v4 is not supported: Eigen needs FMA with AVX-512, "
+                        "and fused multiply-adds would change results; use v3")
   elseif(NOT ATCSIM_X86_LEVEL STREQUAL "none")
-    message(FATAL_ERROR "ATCSIM_X86_LEVEL must be auto, none, v2, v3 or v4, not '${ATCSIM_X86_LEVEL}'")
+    message(FATAL_ERROR "ATCSIM_X86_LEVEL must be auto, none, v2 or v3, not '${ATCSIM_X86_LEVEL}'")
   endif()
 endif()
 if(NOT ATCSIM_X86_LEVEL_USED STREQUAL "none")

@@ -59,7 +59,7 @@ build_cpp() {
   shift $(($# < 2 ? $# : 2))
   local options=(${BUILD_CPP_OPTIONS[@]+"${BUILD_CPP_OPTIONS[@]}"})
   log "building C++ ($build_type${options[*]:+ ${options[*]}}) in $dir${*:+: $*}"
-  # ATCSIM_X86_LEVEL: auto (AVX2 where this machine has it), none (portable), v2, v3, v4.
+  # ATCSIM_X86_LEVEL: auto (AVX2 where this machine has it), none (portable), v2, v3.
   cmake -S "$ROOT" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$build_type" \
     -DATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" "${options[@]}" >/dev/null
   if [ "$#" -gt 0 ]; then
