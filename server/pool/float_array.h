@@ -11,7 +11,16 @@
 
 namespace atcsim {
 
-// Frees a block that FloatArray::Release handed over.
+// Allocates a block of `bytes` bytes (16-byte aligned, as malloc returns it; throws
+// std::bad_alloc): what FloatArray holds, and what a caller that sends blocks alongside the
+// ones Release hands over allocates so that one free function serves all.
+inline void* AllocateFloatBlock(size_t bytes) {
+  void* block = std::malloc(bytes);
+  if (block == nullptr) throw std::bad_alloc();
+  return block;
+}
+
+// Frees a block of AllocateFloatBlock's, such as one FloatArray::Release handed over.
 inline void FreeFloatBlock(void* block) { std::free(block); }
 
 // Owns `size()` floats at the start of a block of `capacity_bytes()` bytes (16-byte aligned, as
@@ -51,8 +60,7 @@ class FloatArray {
   void Resize(size_t n, size_t min_bytes = 0) {
     const size_t bytes = n * sizeof(float) > min_bytes ? n * sizeof(float) : min_bytes;
     if (bytes > capacity_bytes_) {
-      void* block = std::malloc(bytes);
-      if (block == nullptr) throw std::bad_alloc();
+      void* block = AllocateFloatBlock(bytes);
       FreeFloatBlock(data_);
       data_ = static_cast<float*>(block);
       capacity_bytes_ = bytes;

@@ -129,6 +129,20 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v1::EnvSpec* o
   }
 }
 
+size_t LastPieceOfFrame(const std::vector<TensorFrame>& pieces, size_t first) {
+  size_t last = first;
+  while (last + 1 < pieces.size() && pieces[last + 1].frame == pieces[first].frame) ++last;
+  return last;
+}
+
+size_t MaxPackedBlobBytes(const EnvSpec& spec, size_t envs, bool with_state) {
+  const size_t slots = envs * spec.num_agents;
+  // obs and reward (float32), four flag arrays (uint8) per slot, autoreset per env, state
+  // (4 float64) per slot; each of the eight tensors padded to kPackedAlignment at most.
+  return slots * (spec.obs_dim + 1) * sizeof(float) + slots * 4 + envs +
+         (with_state ? slots * 4 * sizeof(double) : 0) + 8 * kPackedAlignment;
+}
+
 void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out, size_t written) {
   for (const TensorFrame* piece = begin; piece != end; ++piece) {
     std::memset(out + written, 0, piece->offset - written);

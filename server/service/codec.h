@@ -41,6 +41,14 @@ inline constexpr size_t kTensorFrameMinBytes = 32 << 10;
 // Where each tensor of a kPacked batch starts: the next multiple of this many bytes.
 inline constexpr size_t kPackedAlignment = 16;
 
+// The index of the last of `pieces` that belongs to the same frame as pieces[first] (a frame's
+// pieces are adjacent).
+size_t LastPieceOfFrame(const std::vector<TensorFrame>& pieces, size_t first);
+
+// An upper bound on the bytes of a kPacked blob of up to `envs` envs of `spec`: every tensor and
+// its alignment padding.
+size_t MaxPackedBlobBytes(const EnvSpec& spec, size_t envs, bool with_state);
+
 // Writes the pieces [begin, end) of one frame, in offset order, into `out` (as long as the last
 // piece's end), the gaps between them zero; the first `written` bytes of `out` are already
 // filled (the pieces start at or after them).

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cstdlib>
 #include <cstring>
 #include <iterator>
 #include <memory>
@@ -32,60 +31,40 @@ std::string Hex(const std::string& bytes) {
 
 // Every reply frame is a message of our own whose bytes count against its client until ZeroMQ
 // frees it: once its I/O thread has handed them all to the kernel, or dropped them with the peer.
-// The size sits in a header before the payload, which stays 16-byte aligned as malloc returns it.
-constexpr size_t kCountedHeader = 16;
-
-void FreeCounted(void* data, void* hint) {
-  char* block = static_cast<char*>(data) - kCountedHeader;
-  size_t size;
-  std::memcpy(&size, block, sizeof(size));
-  // The callback's last touch of the counter: the serve loop erases a counter it sees at zero.
-  static_cast<std::atomic<int64_t>*>(hint)->fetch_sub(static_cast<int64_t>(size),
-                                                      std::memory_order_release);
-  std::free(block);
-}
-
-zmq::message_t CountedMessage(size_t size, std::atomic<int64_t>* unsent) {
-  char* block = static_cast<char*>(std::malloc(kCountedHeader + size));
-  if (block == nullptr) throw std::bad_alloc();
-  std::memcpy(block, &size, sizeof(size));
-  unsent->fetch_add(static_cast<int64_t>(size), std::memory_order_relaxed);
-  try {
-    return zmq::message_t(block + kCountedHeader, size, &FreeCounted, unsent);
-  } catch (...) {
-    FreeCounted(block + kCountedHeader, unsent);
-    throw;
-  }
-}
-
-// A block the service handed over (TakeFrameBlock), sent without a copy and counted like a
-// CountedMessage's payload; the hint carries the counter and the size.
-struct CountedBlock {
+// The hint carries the counter and the size.
+struct Counted {
   std::atomic<int64_t>* unsent;
   size_t size;
 };
 
-void FreeCountedBlock(void* data, void* hint) {
-  const CountedBlock counted = *static_cast<CountedBlock*>(hint);
-  delete static_cast<CountedBlock*>(hint);
+void FreeCounted(void* data, void* hint) {
+  const Counted counted = *static_cast<Counted*>(hint);
+  delete static_cast<Counted*>(hint);
   FreeFloatBlock(data);
-  // As in FreeCounted, the counter is the last thing touched.
+  // The callback's last touch of the counter: the serve loop erases a counter it sees at zero.
   counted.unsent->fetch_sub(static_cast<int64_t>(counted.size), std::memory_order_release);
 }
 
-zmq::message_t CountedBlockMessage(void* block, size_t size, std::atomic<int64_t>* unsent) {
-  CountedBlock* counted = new (std::nothrow) CountedBlock{unsent, size};
+// Sends `block` (AllocateFloatBlock's, or one the service handed over with TakeFrameBlock)
+// without a copy; the message owns it from here, even if this throws.
+zmq::message_t CountedMessage(void* block, size_t size, std::atomic<int64_t>* unsent) {
+  Counted* counted = new (std::nothrow) Counted{unsent, size};
   if (counted == nullptr) {
     FreeFloatBlock(block);
     throw std::bad_alloc();
   }
   unsent->fetch_add(static_cast<int64_t>(size), std::memory_order_relaxed);
   try {
-    return zmq::message_t(block, size, &FreeCountedBlock, counted);
+    return zmq::message_t(block, size, &FreeCounted, counted);
   } catch (...) {
-    FreeCountedBlock(block, counted);
+    FreeCounted(block, counted);
     throw;
   }
+}
+
+// A new counted message of `size` bytes for the caller to fill.
+zmq::message_t CountedMessage(size_t size, std::atomic<int64_t>* unsent) {
+  return CountedMessage(AllocateFloatBlock(size), size, unsent);
 }
 
 }  // namespace
@@ -244,13 +223,12 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
       std::memcpy(head.data(), reply->data(), reply->size());
       router.send(head, pieces.empty() ? zmq::send_flags::dontwait : more);
       for (size_t first = 0; first < pieces.size();) {
-        size_t last = first;  // the pieces [first, last] make one frame
-        while (last + 1 < pieces.size() && pieces[last + 1].frame == pieces[first].frame) ++last;
+        const size_t last = LastPieceOfFrame(pieces, first);
         size_t block_bytes = 0;
         void* block = service_.TakeFrameBlock(pieces[first].frame, &block_bytes);
         zmq::message_t frame;
         if (block != nullptr) {
-          frame = CountedBlockMessage(block, block_bytes, unsent);
+          frame = CountedMessage(block, block_bytes, unsent);
         } else {
           frame = CountedMessage(pieces[last].offset + pieces[last].size, unsent);
           WriteFramePieces(&pieces[first], &pieces[last] + 1, static_cast<char*>(frame.data()));

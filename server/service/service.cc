@@ -60,9 +60,7 @@ void Service::KeepFrameInObsBlock(BatchResult* result) {
       reply_frames_[0].offset != 0) {
     return;
   }
-  size_t last = 0;  // the pieces [0, last] make the frame
-  while (last + 1 < reply_frames_.size() && reply_frames_[last + 1].frame == reply_frames_[0].frame)
-    ++last;
+  const size_t last = LastPieceOfFrame(reply_frames_, 0);
   const size_t bytes = reply_frames_[last].offset + reply_frames_[last].size;
   if (bytes > result->obs.capacity_bytes()) return;  // no room reserved: the caller copies
   WriteFramePieces(reply_frames_.data() + 1, reply_frames_.data() + last + 1,
@@ -200,10 +198,10 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   if (entry.layout == TensorLayout::kPacked) {
     // Room behind the observations for the rest of a packed blob of the whole pool (an upper
     // bound for any subset), so that KeepFrameInObsBlock can send the blob from their block.
-    const size_t slots = size_t{req.num_envs()} * entry.pool->spec().num_agents;
-    entry.result.obs_tail_bytes = slots * (sizeof(float) + 4) + req.num_envs() +
-                                  (req.with_state() ? slots * 4 * sizeof(double) : 0) +
-                                  8 * kPackedAlignment;
+    const EnvSpec& spec = entry.pool->spec();
+    const size_t envs = req.num_envs();
+    entry.result.obs_tail_bytes = MaxPackedBlobBytes(spec, envs, req.with_state()) -
+                                  envs * spec.num_agents * spec.obs_dim * sizeof(float);
   }
   entry.last_used_s = now_s;
   return Status::Ok();

@@ -73,5 +73,41 @@ TEST_CASE("Actions tensors are checked for dtype, shape and size") {
   CHECK_THAT(DecodeActions(t, 2, spec, &out).message(), Catch::Contains("actions.data.size=40"));
 }
 
+TEST_CASE("A packed blob fits MaxPackedBlobBytes and its frame's pieces are found together") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("SA", &c).ok());
+  c.scenario.num_aircraft = 20;
+  const EnvSpec spec = MakeEnvSpec(c);
+  for (const bool with_state : {false, true}) {
+    for (const size_t envs : {size_t{1}, size_t{3}, size_t{64}}) {
+      BatchResult r;
+      const size_t slots = envs * spec.num_agents;
+      r.env_ids.assign(envs, 0);
+      r.obs.Resize(slots * spec.obs_dim);
+      for (std::vector<uint8_t>* v : {&r.terminated, &r.truncated, &r.active, &r.present}) {
+        v->assign(slots, 0);
+      }
+      r.reward.assign(slots, 0.0f);
+      r.autoreset.assign(envs, 0);
+      if (with_state) r.state.assign(slots * 4, 0.0);
+      v1::Batch b;
+      std::vector<TensorFrame> frames;
+      BatchToProto(r, spec, &b, TensorLayout::kPacked, &frames);
+      // Under 32 KiB the blob is the message's; over it, pieces of frame 1.
+      const size_t blob =
+          frames.empty() ? b.packed().size() : frames.back().offset + frames.back().size;
+      INFO("envs " << envs << ", state " << with_state);
+      CHECK(blob <= MaxPackedBlobBytes(spec, envs, with_state));
+      CHECK(blob + 8 * kPackedAlignment >= MaxPackedBlobBytes(spec, envs, with_state));
+      if (!frames.empty()) CHECK(LastPieceOfFrame(frames, 0) == frames.size() - 1);
+    }
+  }
+  const std::vector<TensorFrame> two = {
+      {nullptr, 8, 1, 0}, {nullptr, 8, 1, 16}, {nullptr, 4, 2, 0}};
+  CHECK(LastPieceOfFrame(two, 0) == 1);
+  CHECK(LastPieceOfFrame(two, 1) == 1);
+  CHECK(LastPieceOfFrame(two, 2) == 2);
+}
+
 }  // namespace
 }  // namespace atcsim
