@@ -97,7 +97,7 @@ target_link_libraries(atcsim_pool PUBLIC atcsim_env Threads::Threads)
 add_subdirectory(proto)
 
 # service: the only code that sees ZeroMQ and Protobuf.
-add_library(atcsim_service server/service/codec.cc server/service/log.cc
+add_library(atcsim_service server/service/affinity.cc server/service/codec.cc server/service/log.cc
   server/service/service.cc server/service/server.cc)
 target_link_libraries(atcsim_service PUBLIC atcsim_pool atcsim_proto cppzmq)
 
@@ -125,7 +125,7 @@ if(ATCSIM_BUILD_TESTS)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
-      env/env_test pool/float_array_test pool/thread_pool_test pool/pool_test service/codec_test service/log_test
+      env/env_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/codec_test service/log_test
       service/service_test service/server_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)

@@ -7,7 +7,9 @@
 #include <iostream>
 #include <limits>
 #include <string>
+#include <vector>
 
+#include "server/service/affinity.h"
 #include "server/service/log.h"
 #include "server/service/server.h"
 #include "server/tools/flags.h"
@@ -63,7 +65,11 @@ int main(int argc, char** argv) {
                "average cap on log lines (a client sending bad input in a loop gets an error "
                "reply each time, a log line only within this budget); 0: no cap");
   flags.Define("log-burst", "50", "log lines allowed at once before the average cap applies");
+  flags.Define("cpus", "",
+               "CPUs every server thread (serve loop, workers, ZeroMQ I/O) runs on, as taskset "
+               "lists them (0 or 0-3,6); empty: any. Keeps the server off the learner's cores");
   std::string error;
+  Status s;
   if (!flags.Parse(argc, argv, &error)) {
     std::cerr << "atcsim-server: " << error << "\n";
     return 2;
@@ -76,7 +82,7 @@ int main(int argc, char** argv) {
   long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent,
       max_queued, spin_us, log_burst;
   double idle, log_rate;
-  for (Status s :
+  for (const Status& parsed :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
         flags.GetInt("max-total-envs", &max_total), flags.GetInt("max-aircraft", &max_aircraft),
         flags.GetInt("max-pools-per-client", &max_pools),
@@ -85,8 +91,8 @@ int main(int argc, char** argv) {
         flags.GetInt("max-queued-requests", &max_queued), flags.GetDouble("idle-timeout-s", &idle),
         flags.GetInt("spin-us", &spin_us), flags.GetDouble("log-lines-per-s", &log_rate),
         flags.GetInt("log-burst", &log_burst)}) {
-    if (!s.ok()) {
-      std::cerr << "atcsim-server: " << s.message() << "\n";
+    if (!parsed.ok()) {
+      std::cerr << "atcsim-server: " << parsed.message() << "\n";
       return 2;
     }
   }
@@ -126,6 +132,13 @@ int main(int argc, char** argv) {
               << ": must be a number >= 0\n";
     return 2;
   }
+  std::vector<int> cpus;
+  s = atcsim::ParseCpuList(flags.Get("cpus"), &cpus);
+  if (s.ok()) s = atcsim::PinThisThreadAndItsChildren(cpus);  // before any thread starts
+  if (!s.ok()) {
+    std::cerr << "atcsim-server: --cpus=" << flags.Get("cpus") << ": " << s.message() << "\n";
+    return 2;
+  }
   atcsim::ServerLog().SetLimits(log_rate, static_cast<double>(log_burst));
   atcsim::RouteProtobufLogsToServerLog();
   options.threads = static_cast<int>(threads);
@@ -144,7 +157,7 @@ int main(int argc, char** argv) {
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
   atcsim::Server server(options);
   std::string bound;
-  Status s = server.Bind(flags.Get("bind"), &bound);
+  s = server.Bind(flags.Get("bind"), &bound);
   if (!s.ok()) {
     std::cerr << "atcsim-server: " << s.message() << "\n";
     return 1;
@@ -152,9 +165,10 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   const rlim_t open_files = RaiseOpenFileLimit();
-  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu\n",
+  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu cpus=%s\n",
               bound.c_str(), options.threads, atcsim::kProtocolVersion,
-              static_cast<unsigned long long>(open_files));
+              static_cast<unsigned long long>(open_files),
+              atcsim::FormatCpuList(atcsim::AllowedCpus()).c_str());
   std::fflush(stdout);
   server.Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
   std::printf("atcsim-server stopped\n");

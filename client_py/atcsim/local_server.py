@@ -7,7 +7,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
-from typing import Sequence
+from typing import Iterable, Optional, Sequence
 
 _REPO_BUILD = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "build"))
 
@@ -27,22 +27,30 @@ class LocalServer:
     """An atcsim-server child process, stopped by ``stop()`` (SIGTERM, then SIGKILL)."""
 
     def __init__(self, bind: str | None = None, threads: int = 1, extra_args: Sequence[str] = (),
-                 binary: str | None = None, ready_timeout_s: float = 30.0):
+                 binary: str | None = None, ready_timeout_s: float = 30.0,
+                 cpus: Optional[Iterable[int]] = None):
+        """``cpus``: the CPUs every server thread runs on (``--cpus``; None: any). On a small
+        machine a learner kept off them (``os.sched_setaffinity``, or ``taskset``) gets more
+        steps a second (README, "Python client over loopback")."""
         self._tmpdir = None
         if bind is None:
             # A local socket: private to this machine, no port to collide on.
             self._tmpdir = tempfile.mkdtemp(prefix="atcsim-")
             bind = f"ipc://{self._tmpdir}/server.sock"
-        args = [binary or find_server_binary(), "--bind", bind, "--threads", str(threads),
-                *extra_args]
+        args = [binary or find_server_binary(), "--bind", bind, "--threads", str(threads)]
+        if cpus is not None:
+            args += ["--cpus", ",".join(str(int(c)) for c in sorted(set(cpus)))]
+        args += list(extra_args)
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True)
-        self.endpoint = self._wait_ready(ready_timeout_s)
+        # The ready line's fields: endpoint, threads, protocol, open_files, cpus.
+        self.ready_fields = self._wait_ready(ready_timeout_s)
+        self.endpoint = self.ready_fields["endpoint"]
         # Keep draining stderr so a chatty server never blocks on a full pipe.
         self.stderr_lines: list[str] = []
         threading.Thread(target=self._drain, daemon=True).start()
 
-    def _wait_ready(self, timeout_s: float) -> str:
+    def _wait_ready(self, timeout_s: float) -> dict:
         result: list[str] = []
 
         def read():
@@ -57,8 +65,7 @@ class LocalServer:
             self.stop()
             err = self.process.stderr.read() if self.process.stderr else ""
             raise RuntimeError(f"atcsim-server did not start: {line.strip()} {err.strip()}")
-        fields = dict(part.split("=", 1) for part in line.split() if "=" in part)
-        return fields["endpoint"]
+        return dict(part.split("=", 1) for part in line.split() if "=" in part)
 
     def _drain(self) -> None:
         for line in self.process.stderr:

@@ -143,3 +143,34 @@ def test_timeouts_per_call_and_by_default_raise_and_leave_the_request_in_flight(
     assert conn.recv(request_id).pools == 7
     conn.close()
     silent.close()
+
+
+def test_local_server_cpus_pins_every_server_thread():
+    """LocalServer(cpus=...) passes --cpus: the serve loop, its worker and ZeroMQ's threads all
+    keep to that CPU, the ready line says so, and the envs it serves step as usual."""
+    import os
+
+    from atcsim import LocalServer
+    from conftest import SERVER_BIN
+
+    cpu = max(os.sched_getaffinity(0))
+    server = LocalServer(bind="tcp://127.0.0.1:0", threads=2, binary=SERVER_BIN, cpus=[cpu])
+    try:
+        assert server.ready_fields["cpus"] == str(cpu)
+        env = atcsim.vector_env({"env": "SA", "num_aircraft": 5}, 4, endpoint=server.endpoint)
+        env.reset(seed=3)
+        env.step(np.zeros(env.action_space.shape, np.float32))
+        tasks = f"/proc/{server.process.pid}/task"
+        allowed = {}
+        for tid in os.listdir(tasks):
+            with open(f"{tasks}/{tid}/status") as f:
+                line = next(l for l in f if l.startswith("Cpus_allowed_list:"))
+            with open(f"{tasks}/{tid}/comm") as f:
+                allowed[f.read().strip() + "/" + tid] = line.split()[1]
+        env.close()
+        # The serve loop (which steps a share itself), the second worker, ZeroMQ's I/O thread
+        # and its reaper.
+        assert len(allowed) >= 4, allowed
+        assert set(allowed.values()) == {str(cpu)}, allowed
+    finally:
+        server.stop()
