@@ -17,7 +17,10 @@
 5. the CPU time per request of each side (the server's loop and its ZeroMQ I/O thread, the
    Python client and its I/O thread) with two in flight, and the throughput the machine's cores
    allow at that cost; beside it the pool's in-process step of the same batch on one thread
-   (atcsim-bench-core --pool-envs, same run).
+   (atcsim-bench-core --pool-envs, same run);
+6. two in flight with the server on a CPU of its own and this client on the other (server --cpus;
+   os.sched_setaffinity here), and with the server's I/O thread moved beside the client
+   (--io-cpus), interleaved with the unpinned figure: what pinning is worth.
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
                                              [--server-spin-us 200]
@@ -267,6 +270,50 @@ def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None):
     return agent_steps / elapsed, handle + send, busy, cpu_us, agent_steps / max(1, requests)
 
 
+def pin_this_process(cpus):
+    """Restricts every thread of this process (Python's, ZeroMQ's I/O thread, BLAS's) to
+    ``cpus``; threads started later inherit it from theirs. Returns the mask to restore."""
+    before = os.sched_getaffinity(0)
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except OSError:  # a thread that ended meanwhile
+            pass
+    return before
+
+
+def pinned_against_free(free_server, binary, seconds, rounds=3):
+    """Two in flight from one server thread, each batch size alternately against the free server
+    and against two pinned ones while this process keeps to CPU B (of the first two CPUs it may
+    use, A and B): one started with ``--cpus A`` (all of the server on A: its loop and I/O thread
+    hand over on one core, and neither side's caches are the other's), and one with ``--cpus A
+    --io-cpus B`` (the loop has A to itself; its I/O thread, which sends one reply while the loop
+    steps the next batch, shares B with this client). The median agent-steps/s of each over
+    ``rounds`` cells; None with one CPU."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return None
+    server_cpu, client_cpu = cpus[0], cpus[1]
+    pinned = [LocalServer(bind="tcp://127.0.0.1:0", threads=1, binary=binary, cpus=[server_cpu],
+                          io_cpus=io) for io in (None, [client_cpu])]
+    figures = {n: ([], [], []) for n in BATCH_SIZES}
+    try:
+        for _ in range(rounds):
+            for n in BATCH_SIZES:
+                figures[n][0].append(throughput(free_server.endpoint, n, seconds, True)[0])
+                before = pin_this_process({client_cpu})
+                try:
+                    for k, server in enumerate(pinned, 1):
+                        figures[n][k].append(throughput(server.endpoint, n, seconds, True)[0])
+                finally:
+                    pin_this_process(before)
+    finally:
+        for server in pinned:
+            server.stop()
+    return server_cpu, client_cpu, {n: [float(np.median(f)) for f in cells]
+                                    for n, cells in figures.items()}
+
+
 def core_speed(seconds):
     """The in-process figures of atcsim-bench-core in this run: the env's agent-steps per second
     (SA M=20 N=4, one thread) and the pool's microseconds per batched step by batch size."""
@@ -390,6 +437,16 @@ def main():
                           f"   {pool_us[n]:9.1f}")
                 print("  (pool step: atcsim-bench-core's in-process step of that many envs on one "
                       "thread, us; the server column less it is what serving a request adds)")
+            pinning = pinned_against_free(servers[1], binary, args.seconds)
+            if pinning:
+                a, b, figures = pinning
+                print(f"\ntwo in flight, one server thread, free and pinned (every thread of this "
+                      f"client on CPU {b}; server --cpus {a}, or --cpus {a} --io-cpus {b}), "
+                      f"interleaved, median of 3 cells each:")
+                print(f"  {'envs/request':>12} {'free':>8} {'--cpus':>15} {'--io-cpus too':>15}")
+                for n, (free, *pinned) in figures.items():
+                    print(f"  {n:>12} {free / 1e6:7.2f}M" +
+                          "".join(f" {p / 1e6:6.2f}M ({p / free:4.2f}x)" for p in pinned))
         finally:
             for extra in servers.values():
                 if extra is not server:

@@ -68,6 +68,10 @@ int main(int argc, char** argv) {
   flags.Define("cpus", "",
                "CPUs every server thread (serve loop, workers, ZeroMQ I/O) runs on, as taskset "
                "lists them (0 or 0-3,6); empty: any. Keeps the server off the learner's cores");
+  flags.Define("io-cpus", "",
+               "CPUs of ZeroMQ's own threads instead (its I/O thread moves a reply's bytes "
+               "while the serve loop steps the next batch: on a 2-core machine, --cpus 0 "
+               "--io-cpus 1 with the learner on CPU 1 serves the most); empty: as --cpus");
   std::string error;
   Status s;
   if (!flags.Parse(argc, argv, &error)) {
@@ -132,9 +136,20 @@ int main(int argc, char** argv) {
               << ": must be a number >= 0\n";
     return 2;
   }
+  // Both lists are checked against the CPUs allowed before --cpus narrows them: the I/O threads
+  // may go where the serve loop does not.
   std::vector<int> cpus;
-  s = atcsim::ParseCpuList(flags.Get("cpus"), &cpus);
-  if (s.ok()) s = atcsim::PinThisThreadAndItsChildren(cpus);  // before any thread starts
+  for (const char* flag : {"io-cpus", "cpus"}) {
+    std::vector<int>& list = flag[0] == 'i' ? options.io_cpus : cpus;
+    s = atcsim::ParseCpuList(flags.Get(flag), &list);
+    if (s.ok()) s = atcsim::ValidateCpus(list);
+    if (!s.ok()) {
+      std::cerr << "atcsim-server: --" << flag << "=" << flags.Get(flag) << ": " << s.message()
+                << "\n";
+      return 2;
+    }
+  }
+  s = atcsim::PinThisThreadAndItsChildren(cpus);  // before any thread starts
   if (!s.ok()) {
     std::cerr << "atcsim-server: --cpus=" << flags.Get("cpus") << ": " << s.message() << "\n";
     return 2;
@@ -165,10 +180,13 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   const rlim_t open_files = RaiseOpenFileLimit();
-  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu cpus=%s\n",
-              bound.c_str(), options.threads, atcsim::kProtocolVersion,
-              static_cast<unsigned long long>(open_files),
-              atcsim::FormatCpuList(atcsim::AllowedCpus()).c_str());
+  const std::vector<int> serve_cpus = atcsim::AllowedCpus();
+  std::printf(
+      "atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu cpus=%s "
+      "io_cpus=%s\n",
+      bound.c_str(), options.threads, atcsim::kProtocolVersion,
+      static_cast<unsigned long long>(open_files), atcsim::FormatCpuList(serve_cpus).c_str(),
+      atcsim::FormatCpuList(options.io_cpus.empty() ? serve_cpus : options.io_cpus).c_str());
   std::fflush(stdout);
   server.Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
   std::printf("atcsim-server stopped\n");

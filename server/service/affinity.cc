@@ -73,19 +73,24 @@ std::vector<int> AllowedCpus() {
   return cpus;
 }
 
-Status PinThisThreadAndItsChildren(const std::vector<int>& cpus) {
-  if (cpus.empty()) return Status::Ok();
+Status ValidateCpus(const std::vector<int>& cpus) {
   const std::vector<int> allowed = AllowedCpus();
-  cpu_set_t set;
-  CPU_ZERO(&set);
   for (int cpu : cpus) {
     if (!std::binary_search(allowed.begin(), allowed.end(), cpu)) {
       return Status(StatusCode::kInvalidArgument, "CPU " + std::to_string(cpu) +
                                                       " is not one this process may run on (" +
                                                       FormatCpuList(allowed) + ")");
     }
-    CPU_SET(cpu, &set);
   }
+  return Status::Ok();
+}
+
+Status PinThisThreadAndItsChildren(const std::vector<int>& cpus) {
+  if (cpus.empty()) return Status::Ok();
+  ATCSIM_RETURN_IF_ERROR(ValidateCpus(cpus));
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  for (int cpu : cpus) CPU_SET(cpu, &set);
   // pid 0: the calling thread; threads it creates later start with its mask.
   if (sched_setaffinity(0, sizeof(set), &set) != 0) {
     return Status(StatusCode::kInternal,

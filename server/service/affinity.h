@@ -21,8 +21,12 @@ std::string FormatCpuList(const std::vector<int>& cpus);
 // The CPUs this thread may run on now.
 std::vector<int> AllowedCpus();
 
-// Restricts the calling thread, and every thread it starts from now on, to `cpus` (each must be
-// in AllowedCpus(); the error names the first that is not). Call it before any other thread
+// OK when every CPU of `cpus` is one this process may run on (in AllowedCpus()); else an error
+// naming the first that is not.
+Status ValidateCpus(const std::vector<int>& cpus);
+
+// Restricts the calling thread, and every thread it starts from now on, to `cpus` (ValidateCpus
+// first: nothing changes when it fails). Call it before any other thread
 // starts (ZeroMQ's, the pool's workers) so that all of them inherit it. An empty list changes
 // nothing.
 Status PinThisThreadAndItsChildren(const std::vector<int>& cpus);

@@ -79,7 +79,12 @@ struct Server::Sockets {
   // counters outlive them.
   std::unordered_map<std::string, std::unique_ptr<Replies>> replies;
   zmq::context_t context{1};
-  zmq::socket_t router{context, zmq::socket_type::router};
+  zmq::socket_t router;  // made once the context's options are set: its threads start with it
+
+  explicit Sockets(const std::vector<int>& io_cpus) {
+    for (int cpu : io_cpus) context.set(zmq::ctxopt::thread_affinity_cpu_add, cpu);
+    router = zmq::socket_t(context, zmq::socket_type::router);
+  }
 
   // The client's entry, made on first use.
   Replies* For(const std::string& identity) {
@@ -117,7 +122,7 @@ struct Server::Sockets {
 };
 
 Server::Server(const ServiceOptions& options)
-    : sockets_(std::make_unique<Sockets>()),
+    : sockets_(std::make_unique<Sockets>(options.io_cpus)),
       service_(options),
       max_unsent_reply_bytes_(options.max_unsent_reply_bytes) {
   // A hard guard far above the reply-with-an-error limit: zmq drops such peers before the

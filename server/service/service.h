@@ -39,6 +39,11 @@ struct ServiceOptions {
   // Requests of one client that the socket queues in the server; while that many wait, ZeroMQ
   // stops reading the client's connection, so the rest wait in the client (none are lost).
   int max_queued_requests = 16;
+  // CPUs of ZeroMQ's own threads (its I/O thread and reaper), each one this process may use
+  // (ValidateCpus); empty: those of the thread that makes the Server. With the serve loop kept
+  // to other CPUs, the I/O thread runs beside a co-located learner instead of preempting the
+  // step.
+  std::vector<int> io_cpus;
 };
 
 // Serves requests from many clients, each identified by an opaque id (the ROUTER identity).

@@ -145,32 +145,47 @@ def test_timeouts_per_call_and_by_default_raise_and_leave_the_request_in_flight(
     silent.close()
 
 
-def test_local_server_cpus_pins_every_server_thread():
-    """LocalServer(cpus=...) passes --cpus: the serve loop, its worker and ZeroMQ's threads all
-    keep to that CPU, the ready line says so, and the envs it serves step as usual."""
+def server_thread_cpus(pid):
+    """{thread name/tid: its Cpus_allowed_list} for every thread of process ``pid``."""
+    import os
+
+    tasks = f"/proc/{pid}/task"
+    allowed = {}
+    for tid in os.listdir(tasks):
+        with open(f"{tasks}/{tid}/status") as f:
+            line = next(l for l in f if l.startswith("Cpus_allowed_list:"))
+        with open(f"{tasks}/{tid}/comm") as f:
+            allowed[f.read().strip() + "/" + tid] = line.split()[1]
+    return allowed
+
+
+@pytest.mark.parametrize("io_cpu", [None, "first"])
+def test_local_server_cpus_pin_every_server_thread(io_cpu):
+    """LocalServer(cpus=..., io_cpus=...) passes --cpus and --io-cpus: the serve loop and its
+    worker keep to the one, ZeroMQ's I/O thread and reaper to the other (to the first without
+    io_cpus), the ready line says so, and the envs it serves step as usual."""
     import os
 
     from atcsim import LocalServer
     from conftest import SERVER_BIN
 
     cpu = max(os.sched_getaffinity(0))
-    server = LocalServer(bind="tcp://127.0.0.1:0", threads=2, binary=SERVER_BIN, cpus=[cpu])
+    io = cpu if io_cpu is None else min(os.sched_getaffinity(0))
+    server = LocalServer(bind="tcp://127.0.0.1:0", threads=2, binary=SERVER_BIN, cpus=[cpu],
+                         io_cpus=None if io_cpu is None else [io])
     try:
-        assert server.ready_fields["cpus"] == str(cpu)
+        assert (server.ready_fields["cpus"], server.ready_fields["io_cpus"]) == (str(cpu), str(io))
         env = atcsim.vector_env({"env": "SA", "num_aircraft": 5}, 4, endpoint=server.endpoint)
         env.reset(seed=3)
         env.step(np.zeros(env.action_space.shape, np.float32))
-        tasks = f"/proc/{server.process.pid}/task"
-        allowed = {}
-        for tid in os.listdir(tasks):
-            with open(f"{tasks}/{tid}/status") as f:
-                line = next(l for l in f if l.startswith("Cpus_allowed_list:"))
-            with open(f"{tasks}/{tid}/comm") as f:
-                allowed[f.read().strip() + "/" + tid] = line.split()[1]
+        allowed = server_thread_cpus(server.process.pid)
         env.close()
         # The serve loop (which steps a share itself), the second worker, ZeroMQ's I/O thread
         # and its reaper.
         assert len(allowed) >= 4, allowed
-        assert set(allowed.values()) == {str(cpu)}, allowed
+        assert {name: cpus for name, cpus in allowed.items() if name.startswith("ZMQbg")} == {
+            name: str(io) for name in allowed if name.startswith("ZMQbg")}, allowed
+        assert {name: cpus for name, cpus in allowed.items() if not name.startswith("ZMQbg")} == {
+            name: str(cpu) for name in allowed if not name.startswith("ZMQbg")}, allowed
     finally:
         server.stop()

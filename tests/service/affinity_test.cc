@@ -56,6 +56,18 @@ TEST_CASE("FormatCpuList writes runs as ranges and reads back") {
   CHECK(Parsed(FormatCpuList({0, 1, 2, 5, 7, 8})) == std::vector<int>{0, 1, 2, 5, 7, 8});
 }
 
+TEST_CASE("ValidateCpus accepts the allowed CPUs and names the first foreign one") {
+  const std::vector<int> allowed = AllowedCpus();
+  CHECK(ValidateCpus({}).ok());
+  CHECK(ValidateCpus(allowed).ok());
+  const int foreign = CPU_SETSIZE - 1;
+  REQUIRE(allowed.back() < foreign);
+  const Status s = ValidateCpus({allowed.front(), foreign, foreign - 1});
+  CHECK(s.code() == StatusCode::kInvalidArgument);
+  CHECK(s.message() == "CPU " + std::to_string(foreign) + " is not one this process may run on (" +
+                           FormatCpuList(allowed) + ")");
+}
+
 // Runs `body` on a thread of its own, so the test process keeps its mask; Catch's checks stay
 // on the test's thread.
 template <typename Body>
