@@ -69,9 +69,9 @@ int main(int argc, char** argv) {
                "CPUs every server thread (serve loop, workers, ZeroMQ I/O) runs on, as taskset "
                "lists them (0 or 0-3,6); empty: any. Keeps the server off the learner's cores");
   flags.Define("io-cpus", "",
-               "CPUs of ZeroMQ's own threads instead (its I/O thread moves a reply's bytes "
-               "while the serve loop steps the next batch: on a 2-core machine, --cpus 0 "
-               "--io-cpus 1 with the learner on CPU 1 serves the most); empty: as --cpus");
+               "CPUs of ZeroMQ's own threads instead (its I/O thread sends one reply while the "
+               "serve loop steps the next batch: with batches of hundreds of envs it pays to let "
+               "it run beside the learner); empty: as --cpus");
   std::string error;
   Status s;
   if (!flags.Parse(argc, argv, &error)) {

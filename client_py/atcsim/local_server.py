@@ -30,9 +30,10 @@ class LocalServer:
                  binary: str | None = None, ready_timeout_s: float = 30.0,
                  cpus: Optional[Iterable[int]] = None, io_cpus: Optional[Iterable[int]] = None):
         """``cpus``: the CPUs every server thread runs on (``--cpus``; None: any); ``io_cpus``:
-        those of its ZeroMQ threads instead (``--io-cpus``). On a 2-core machine, cpus=[0],
-        io_cpus=[1] with the learner kept to CPU 1 (``os.sched_setaffinity``, or ``taskset``)
-        gets the most steps a second (README, "Python client over loopback")."""
+        those of its ZeroMQ threads instead (``--io-cpus``). On a 2-core machine, cpus=[0] with
+        the learner kept to CPU 1 (``os.sched_setaffinity``, or ``taskset``) pays for batches of
+        tens of envs, and io_cpus=[1] as well for hundreds (README, "Python client over
+        loopback")."""
         self._tmpdir = None
         if bind is None:
             # A local socket: private to this machine, no port to collide on.

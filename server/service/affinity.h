@@ -26,9 +26,8 @@ std::vector<int> AllowedCpus();
 Status ValidateCpus(const std::vector<int>& cpus);
 
 // Restricts the calling thread, and every thread it starts from now on, to `cpus` (ValidateCpus
-// first: nothing changes when it fails). Call it before any other thread
-// starts (ZeroMQ's, the pool's workers) so that all of them inherit it. An empty list changes
-// nothing.
+// first: nothing changes when it fails). Call it before any other thread starts (ZeroMQ's, the
+// pool's workers) so that all of them inherit it. An empty list changes nothing.
 Status PinThisThreadAndItsChildren(const std::vector<int>& cpus);
 
 }  // namespace atcsim
