@@ -4,8 +4,10 @@
 
 #include <csignal>
 #include <cstdio>
+#include <exception>
 #include <iostream>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -170,9 +172,15 @@ int main(int argc, char** argv) {
   // mmap'ing (and page-faulting) fresh ones per request.
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
-  atcsim::Server server(options);
+  std::unique_ptr<atcsim::Server> server;
+  try {
+    server = std::make_unique<atcsim::Server>(options);
+  } catch (const std::exception& e) {
+    std::cerr << "atcsim-server: " << e.what() << "\n";
+    return 2;
+  }
   std::string bound;
-  s = server.Bind(flags.Get("bind"), &bound);
+  s = server->Bind(flags.Get("bind"), &bound);
   if (!s.ok()) {
     std::cerr << "atcsim-server: " << s.message() << "\n";
     return 1;
@@ -188,7 +196,7 @@ int main(int argc, char** argv) {
       static_cast<unsigned long long>(open_files), atcsim::FormatCpuList(serve_cpus).c_str(),
       atcsim::FormatCpuList(options.io_cpus.empty() ? serve_cpus : options.io_cpus).c_str());
   std::fflush(stdout);
-  server.Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
+  server->Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
   std::printf("atcsim-server stopped\n");
   return 0;
 }

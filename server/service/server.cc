@@ -8,6 +8,8 @@
 #include <iterator>
 #include <memory>
 #include <new>
+#include <stdexcept>
+#include <string>
 #include <unordered_map>
 #include <vector>
 #include <zmq.hpp>
@@ -82,7 +84,14 @@ struct Server::Sockets {
   zmq::socket_t router;  // made once the context's options are set: its threads start with it
 
   explicit Sockets(const std::vector<int>& io_cpus) {
-    for (int cpu : io_cpus) context.set(zmq::ctxopt::thread_affinity_cpu_add, cpu);
+    for (int cpu : io_cpus) {
+      try {
+        context.set(zmq::ctxopt::thread_affinity_cpu_add, cpu);
+      } catch (const zmq::error_t& e) {  // a libzmq built without thread affinity
+        throw std::runtime_error("--io-cpus: ZeroMQ refused CPU " + std::to_string(cpu) + ": " +
+                                 e.what());
+      }
+    }
     router = zmq::socket_t(context, zmq::socket_type::router);
   }
 

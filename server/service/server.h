@@ -14,7 +14,8 @@ namespace atcsim {
 // Owns the socket and the service.
 class Server {
  public:
-  // Prepares a server; nothing is bound yet.
+  // Prepares a server; nothing is bound yet. Throws std::runtime_error when ZeroMQ refuses
+  // options.io_cpus.
   explicit Server(const ServiceOptions& options);
   ~Server();
 
