@@ -44,6 +44,7 @@ from atcsim.connection import Connection
 
 BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
 BATCH_SIZES = (1, 16, 64, 256)  # envs per request in the throughput rows
+PINNED_ROUNDS = 3  # cells per mode and batch size in the pinned-against-free table
 
 
 def percentiles(samples_ns):
@@ -282,7 +283,7 @@ def pin_this_process(cpus):
     return before
 
 
-def pinned_against_free(free_server, binary, seconds, rounds=3):
+def pinned_against_free(free_server, binary, seconds, rounds=PINNED_ROUNDS):
     """Two in flight from one server thread, each batch size alternately against the free server
     and against two pinned ones while this process keeps to CPU B (of the first two CPUs it may
     use, A and B): one started with ``--cpus A`` (all of the server on A: its loop and I/O thread
@@ -442,7 +443,7 @@ def main():
                 a, b, figures = pinning
                 print(f"\ntwo in flight, one server thread, free and pinned (every thread of this "
                       f"client on CPU {b}; server --cpus {a}, or --cpus {a} --io-cpus {b}), "
-                      f"interleaved, median of 3 cells each:")
+                      f"interleaved, median of {PINNED_ROUNDS} cells each:")
                 print(f"  {'envs/request':>12} {'free':>8} {'--cpus':>15} {'--io-cpus too':>15}")
                 for n, (free, *pinned) in figures.items():
                     print(f"  {n:>12} {free / 1e6:7.2f}M" +

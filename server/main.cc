@@ -141,21 +141,17 @@ int main(int argc, char** argv) {
   // Both lists are checked against the CPUs allowed before --cpus narrows them: the I/O threads
   // may go where the serve loop does not.
   std::vector<int> cpus;
-  for (const char* flag : {"io-cpus", "cpus"}) {
-    std::vector<int>& list = flag[0] == 'i' ? options.io_cpus : cpus;
-    s = atcsim::ParseCpuList(flags.Get(flag), &list);
-    if (s.ok()) s = atcsim::ValidateCpus(list);
-    if (!s.ok()) {
-      std::cerr << "atcsim-server: --" << flag << "=" << flags.Get(flag) << ": " << s.message()
-                << "\n";
-      return 2;
-    }
-  }
-  s = atcsim::PinThisThreadAndItsChildren(cpus);  // before any thread starts
-  if (!s.ok()) {
-    std::cerr << "atcsim-server: --cpus=" << flags.Get("cpus") << ": " << s.message() << "\n";
+  const auto cpu_flag_error = [&flags](const char* flag, const Status& why) {
+    std::cerr << "atcsim-server: --" << flag << "=" << flags.Get(flag) << ": " << why.message()
+              << "\n";
     return 2;
-  }
+  };
+  s = atcsim::ParseCpuList(flags.Get("io-cpus"), &options.io_cpus);
+  if (s.ok()) s = atcsim::ValidateCpus(options.io_cpus);
+  if (!s.ok()) return cpu_flag_error("io-cpus", s);
+  s = atcsim::ParseCpuList(flags.Get("cpus"), &cpus);
+  if (s.ok()) s = atcsim::PinThisThreadAndItsChildren(cpus);  // validates; before any thread
+  if (!s.ok()) return cpu_flag_error("cpus", s);
   atcsim::ServerLog().SetLimits(log_rate, static_cast<double>(log_burst));
   atcsim::RouteProtobufLogsToServerLog();
   options.threads = static_cast<int>(threads);

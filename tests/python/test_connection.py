@@ -183,9 +183,7 @@ def test_local_server_cpus_pin_every_server_thread(io_cpu):
         # The serve loop (which steps a share itself), the second worker, ZeroMQ's I/O thread
         # and its reaper.
         assert len(allowed) >= 4, allowed
-        assert {name: cpus for name, cpus in allowed.items() if name.startswith("ZMQbg")} == {
-            name: str(io) for name in allowed if name.startswith("ZMQbg")}, allowed
-        assert {name: cpus for name, cpus in allowed.items() if not name.startswith("ZMQbg")} == {
-            name: str(cpu) for name in allowed if not name.startswith("ZMQbg")}, allowed
+        for name, cpus in allowed.items():
+            assert cpus == str(io if name.startswith("ZMQbg") else cpu), allowed
     finally:
         server.stop()
