@@ -101,7 +101,8 @@ add_library(atcsim_service server/service/affinity.cc server/service/codec.cc se
   server/service/service.cc server/service/server.cc)
 target_link_libraries(atcsim_service PUBLIC atcsim_pool atcsim_proto cppzmq)
 
-add_executable(atcsim-server server/main.cc server/tools/flags.cc)
+# cached_pid.cc: the server's getpid, which spares libzmq's fork checks a system call each.
+add_executable(atcsim-server server/main.cc server/service/cached_pid.cc server/tools/flags.cc)
 target_link_libraries(atcsim-server PRIVATE atcsim_service)
 
 # A trivial ROUTER echo server: the raw-ZeroMQ floor the client benchmark compares against.
@@ -125,13 +126,19 @@ if(ATCSIM_BUILD_TESTS)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
-      env/env_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/codec_test service/log_test
+      env/env_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/cached_pid_test service/codec_test service/log_test
       service/service_test service/server_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)
     target_link_libraries(${target} PRIVATE atcsim_service atcsim_test_main)
     catch_discover_tests(${target} TEST_PREFIX "${target}:")
   endforeach()
+  # The server's getpid (server/service/cached_pid.h) replaces libc's only where it is linked.
+  target_sources(service_cached_pid_test PRIVATE server/service/cached_pid.cc)
+  # ...and the server's is the one its libraries bind to: defined in its dynamic symbol table.
+  add_test(NAME server_exports_cached_getpid
+           COMMAND sh -c "nm -D --defined-only \"$1\" | grep -qw getpid" sh
+                   $<TARGET_FILE:atcsim-server>)
 endif()
 
 if(ATCSIM_BUILD_BENCH)
