@@ -101,7 +101,7 @@ class BareRoundTrip:
             frame = socket.recv(copy=False)
             if layout is not None:
                 response = pb.Response()
-                response.ParseFromString(frame.buffer)
+                response.ParseFromString(frame.bytes)  # as Connection does: faster than .buffer
                 record = np.ndarray((), layout.dtype, response.step.packed)
                 _ = [record[name] for name in layout.dtype.names]
             samples.append(time.perf_counter_ns() - t0)

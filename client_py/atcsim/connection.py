@@ -159,7 +159,9 @@ class Connection:
             timeout = self.timeout_s if timeout_s is None else timeout_s
             raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
         response = pb.Response()
-        response.ParseFromString(frame.buffer)
+        # From bytes, not frame.buffer: upb parses a memoryview 1-3 us slower than a copy of the
+        # frame (a 3 KB single-env reply, or the small head of a packed batch).
+        response.ParseFromString(frame.bytes)
         frames = ()
         if frame.more:
             # Tensor frames of a batch (tensor_frames and packed_tensors pools); the message
