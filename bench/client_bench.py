@@ -7,7 +7,8 @@
    or spinning; beside two floors on the same socket: prebuilt request bytes with the reply left
    undecoded (the server and the transport), and only parsed and viewed (any Python client); and
    an echo whose server spins as long as a step's handling takes (what the server's work alone
-   costs a round trip on this machine);
+   costs a round trip on this machine); and the client's own Python work per step in a hot loop
+   with the socket replaced by a stub (what the client alone costs, warm);
 2. batched throughput in agent-steps per second delivered to the Python learner for 1, 16, 64 and
    256 envs per request (one request at a time, and two in flight), from a server with one
    worker thread and from one with two;
@@ -214,6 +215,80 @@ def start_echo(busy_us=0.0):
     return echo, echo.stdout.readline().split("endpoint=")[1].strip()
 
 
+class StubFrame:
+    """What Connection reads of a zmq.Frame: its bytes and whether more follow."""
+    __slots__ = ("bytes", "more")
+
+    def __init__(self, data):
+        self.bytes, self.more = data, False
+
+
+class StubSocket:
+    """Stands in for a Connection's DEALER socket: sends go nowhere, and each receive hands back
+    the next of a cycle of recorded replies, made for the cycle of request ids the connection is
+    given, so every reply answers the request just sent."""
+    closed = False
+
+    def __init__(self, replies):
+        self._replies = itertools.cycle(replies)
+
+    def send(self, payload, copy=True):
+        pass
+
+    def recv(self, flags=0, copy=True):
+        return next(self._replies)
+
+
+def client_work(endpoint, number=2000, repeats=7):
+    """The Python client's own work per single-env step, in a hot loop with the socket replaced
+    by StubSocket (a reply recorded from the server, its id rewritten per request): the whole
+    vector_env.step, the connection's send and receive (spliced request, parsed reply, no
+    decode) and the parse alone, in microseconds (best of ``repeats`` loops of ``number``)."""
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
+                            endpoint=endpoint, seed=1)
+    try:
+        env.reset()
+        pool, connection = env._pool, env._connection
+        actions = np.random.default_rng(0).uniform(-1, 1, env.action_space.shape).astype(
+            np.float32)
+        request = pool.step_async(actions)
+        reply = pb.Response()
+        reply.ParseFromString(connection._socket.recv())
+        assert not connection._socket.get(zmq.RCVMORE), "a single-env reply is one frame"
+        connection._outstanding.discard(request)
+        pool._ids_in_flight.pop(request)
+        first = next(connection._ids)
+        ids = range(first, first + 1000)
+        replies = []
+        for request_id in ids:
+            reply.request_id = request_id
+            replies.append(StubFrame(reply.SerializeToString()))
+        socket, connection._socket = connection._socket, StubSocket(replies)
+        connection._ids = itertools.cycle(ids)
+        encoder, data = pool._step_encoder, actions.tobytes()
+        stub = StubSocket(replies[:1])
+        loops = {
+            "vector_env.step": lambda: env.step(actions),
+            "connection send + receive": lambda: connection.recv_with_frames(
+                connection.send_encoded(encoder, data)),
+            "reply parse alone": lambda: pb.Response().ParseFromString(stub.recv().bytes),
+        }
+        best = dict.fromkeys(loops, float("inf"))
+        try:
+            for _ in range(repeats):
+                for label, loop in loops.items():
+                    t0 = time.perf_counter_ns()
+                    for _ in range(number):
+                        loop()
+                    best[label] = min(best[label], (time.perf_counter_ns() - t0) / number / 1e3)
+        finally:
+            connection._socket = socket
+            connection._ids = itertools.count(first + 1000)
+        return best
+    finally:
+        env.close()
+
+
 def interleaved(runners, iterations, block=250):
     """Round trips of every runner in alternating blocks, so a shared VM's drift over the run
     reaches each alike; the first block of each is warm-up and dropped."""
@@ -349,6 +424,7 @@ def main():
     try:
         print(f"round trip, one SA env (M=20, N=4), {args.iterations} steps, tcp loopback, "
               f"server --threads {args.threads}:")
+        echo_median = {}  # by client spin
         for client_spin in (0.0, 1000.0):
             print(f" client {'sleeps in recv' if not client_spin else 'spins up to 1 ms'}:")
             steps = [StepRoundTrip(server.endpoint, client_spin),
@@ -379,6 +455,7 @@ def main():
                     busy_echo.terminate()
                     busy_echo.wait()
             raw_med, raw_p99 = percentiles(raw)
+            echo_median[client_spin] = raw_med
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
             rows = [("step, server sleeps", step_plain),
@@ -395,6 +472,14 @@ def main():
             for label, (handle, send) in zip(("sleeping", "spinning"), server_us):
                 print(f"  {label} server's own time per step (its stats, mean): handle "
                       f"{handle:5.1f} us + send {send:5.1f} us")
+        # What of the round trip is the client's own Python, without the socket: the part the
+        # floors above cannot separate from its cold caches.
+        work = client_work(server.endpoint)
+        print(" the client's own work per single-env step, in a hot loop with the socket replaced "
+              "by a stub that replays a recorded reply (best of 7 x 2000):")
+        for label, us in work.items():
+            print(f"  {label:<26} {us:7.1f} us   ({us / echo_median[0.0]:4.2f}x the sleeping "
+                  f"client's raw echo)")
         core, pool_us = core_speed(1.0)
         # A server per thread count: a second worker pays on some machines (its half of a big
         # batch fits its own core's cache) and not on others.

@@ -1,0 +1,53 @@
+"""The client benchmark's measuring code against a real server: the figures it prints come from
+what it claims to measure (no timing is checked)."""
+
+import importlib.util
+import math
+
+from atcsim._proto import pb
+from atcsim.connection import Connection
+from conftest import REPO
+
+
+def load_bench():
+    spec = importlib.util.spec_from_file_location("client_bench",
+                                                  REPO / "bench" / "client_bench.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+bench = load_bench()
+
+
+def test_client_work_steps_the_stub_only_and_closes_through_the_real_socket(server):
+    work = bench.client_work(server.endpoint, number=50, repeats=2)
+    assert list(work) == ["vector_env.step", "connection send + receive", "reply parse alone"]
+    assert all(math.isfinite(us) and us > 0 for us in work.values())
+    with Connection(server.endpoint) as conn:
+        stats = conn.call("stats", pb.StatsRequest())
+    # One real step (the reply the stub replays); the timed ones never left the process; the
+    # pool was closed over the real socket again.
+    assert stats.env_steps == 1
+    assert stats.pools == 0
+
+
+def test_stub_socket_answers_each_request_with_the_next_reply():
+    replies = [bench.StubFrame(bytes([k])) for k in range(3)]
+    socket = bench.StubSocket(replies)
+    got = []
+    for _ in range(5):
+        socket.send(b"request")
+        frame = socket.recv()
+        assert frame.more is False
+        got.append(frame.bytes)
+    assert got == [b"\x00", b"\x01", b"\x02", b"\x00", b"\x01"]
+
+
+def test_throughput_counts_agent_steps_and_cpu_per_request(server):
+    rate, server_us, busy, cpu_us, per_request = bench.throughput(
+        server.endpoint, 2, 0.3, True, server.process.pid)
+    assert rate > 0 and server_us > 0 and 0 < busy
+    # Two SA envs of 20 aircraft: at most 40 transitions a request, at least one.
+    assert 1 <= per_request <= 40
+    assert cpu_us is None or all(v >= 0 for v in cpu_us.values())
