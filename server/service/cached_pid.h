@@ -14,8 +14,9 @@ namespace atcsim {
 // The calling process's pid from the kernel, bypassing any cache: what getpid() must equal.
 pid_t KernelPid();
 
-// How many times getpid() has asked the kernel in this process: 1 after any number of calls,
-// one more in a fork child once it calls getpid().
+// How many times getpid() has asked the kernel in this process: once (or once per thread that
+// raced into the first call), however many calls follow; one more in a fork child once it calls
+// getpid().
 long PidCacheMisses();
 
 // How many times this thread has called getpid(), from any library: a thread-local count, so the
