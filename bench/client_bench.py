@@ -46,6 +46,7 @@ from atcsim.connection import Connection
 BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
 BATCH_SIZES = (1, 16, 64, 256)  # envs per request in the throughput rows
 PINNED_ROUNDS = 3  # cells per mode and batch size in the pinned-against-free table
+CLIENT_WORK_LOOPS = (7, 2000)  # best of this many timed loops of this many steps each
 
 
 def percentiles(samples_ns):
@@ -239,7 +240,7 @@ class StubSocket:
         return next(self._replies)
 
 
-def client_work(endpoint, number=2000, repeats=7):
+def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS[1]):
     """The Python client's own work per single-env step, in a hot loop with the socket replaced
     by StubSocket (a reply recorded from the server, its id rewritten per request): the whole
     vector_env.step, the connection's send and receive (spliced request, parsed reply, no
@@ -476,7 +477,7 @@ def main():
         # floors above cannot separate from its cold caches.
         work = client_work(server.endpoint)
         print(" the client's own work per single-env step, in a hot loop with the socket replaced "
-              "by a stub that replays a recorded reply (best of 7 x 2000):")
+              "by a stub that replays a recorded reply (best of %d x %d):" % CLIENT_WORK_LOOPS)
         for label, us in work.items():
             print(f"  {label:<26} {us:7.1f} us   ({us / echo_median[0.0]:4.2f}x the sleeping "
                   f"client's raw echo)")
