@@ -54,6 +54,18 @@ def percentiles(samples_ns):
     return float(np.median(a)), float(np.percentile(a, 99))
 
 
+def take_raw_reply(env, actions):
+    """Sends one step of ``actions`` through ``env``'s pool and takes the reply's frames off its
+    socket directly, dropping the client's record of the request: raw bytes for the bench to
+    size or replay, as the client would have received them."""
+    pool, connection = env._pool, env._connection
+    request = pool.step_async(actions)
+    frames = connection._socket.recv_multipart()
+    connection._outstanding.discard(request)
+    pool._ids_in_flight.pop(request)
+    return frames
+
+
 class StepRoundTrip:
     """Single-env SA steps against one server, timed one round trip at a time."""
 
@@ -65,11 +77,7 @@ class StepRoundTrip:
             -1, 1, (64,) + self.env.action_space.shape).astype(np.float32)
         self.k = 0
         # The size of one step response (its message and any tensor frame), for the echo payload.
-        request = self.env._pool.step_async(self.actions[0])
-        connection = self.env._connection
-        self.response_bytes = sum(len(f) for f in connection._socket.recv_multipart(copy=False))
-        connection._outstanding.discard(request)
-        self.env._pool._ids_in_flight.pop(request)
+        self.response_bytes = sum(len(f) for f in take_raw_reply(self.env, self.actions[0]))
 
     def run(self, count, samples):
         for _ in range(count):
@@ -252,12 +260,10 @@ def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS
         pool, connection = env._pool, env._connection
         actions = np.random.default_rng(0).uniform(-1, 1, env.action_space.shape).astype(
             np.float32)
-        request = pool.step_async(actions)
+        frames = take_raw_reply(env, actions)
+        assert len(frames) == 1, "a single-env reply is one frame"
         reply = pb.Response()
-        reply.ParseFromString(connection._socket.recv())
-        assert not connection._socket.get(zmq.RCVMORE), "a single-env reply is one frame"
-        connection._outstanding.discard(request)
-        pool._ids_in_flight.pop(request)
+        reply.ParseFromString(frames[0])
         first = next(connection._ids)
         ids = range(first, first + 1000)
         replies = []
@@ -425,7 +431,7 @@ def main():
     try:
         print(f"round trip, one SA env (M=20, N=4), {args.iterations} steps, tcp loopback, "
               f"server --threads {args.threads}:")
-        echo_median = {}  # by client spin
+        sleeping_echo_us = None  # the raw echo's median with the client sleeping in recv
         for client_spin in (0.0, 1000.0):
             print(f" client {'sleeps in recv' if not client_spin else 'spins up to 1 ms'}:")
             steps = [StepRoundTrip(server.endpoint, client_spin),
@@ -456,7 +462,8 @@ def main():
                     busy_echo.terminate()
                     busy_echo.wait()
             raw_med, raw_p99 = percentiles(raw)
-            echo_median[client_spin] = raw_med
+            if not client_spin:
+                sleeping_echo_us = raw_med
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
             rows = [("step, server sleeps", step_plain),
@@ -479,7 +486,7 @@ def main():
         print(" the client's own work per single-env step, in a hot loop with the socket replaced "
               "by a stub that replays a recorded reply (best of %d x %d):" % CLIENT_WORK_LOOPS)
         for label, us in work.items():
-            print(f"  {label:<26} {us:7.1f} us   ({us / echo_median[0.0]:4.2f}x the sleeping "
+            print(f"  {label:<26} {us:7.1f} us   ({us / sleeping_echo_us:4.2f}x the sleeping "
                   f"client's raw echo)")
         core, pool_us = core_speed(1.0)
         # A server per thread count: a second worker pays on some machines (its half of a big
