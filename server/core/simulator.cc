@@ -91,22 +91,33 @@ int Simulator::Advance() {
 void Simulator::CountIntrusions() {
   const double s2 = config_.separation_nm * config_.separation_nm;
   std::fill(in_intrusion_.begin(), in_intrusion_.end(), 0);
-  int count = 0;
   const int p = static_cast<int>(present_list_.size());
+  // Gathered first, so the pair loop reads contiguous memory and gcc vectorises its count.
+  present_x_.resize(p);
+  present_y_.resize(p);
+  double* __restrict px = present_x_.data();
+  double* __restrict py = present_y_.data();
   for (int a = 0; a < p; ++a) {
-    const int i = present_list_[a];
-    const double xi = x_[i], yi = y_[i];
+    px[a] = x_[present_list_[a]];
+    py[a] = y_[present_list_[a]];
+  }
+  int64_t count = 0;
+  for (int a = 0; a < p; ++a) {
+    const double xi = px[a], yi = py[a];
+    int64_t row = 0;  // 64-bit, the width of the coordinates, so the loop vectorises
     for (int b = a + 1; b < p; ++b) {
-      const int j = present_list_[b];
-      const double dx = x_[j] - xi, dy = y_[j] - yi;
-      if (dx * dx + dy * dy < s2) {
-        ++count;
-        in_intrusion_[i] = 1;
-        in_intrusion_[j] = 1;
-      }
+      const double dx = px[b] - xi, dy = py[b] - yi;
+      row += dx * dx + dy * dy < s2;
+    }
+    if (row == 0) continue;  // the usual case: no intrusion involves aircraft a
+    count += row;
+    in_intrusion_[present_list_[a]] = 1;
+    for (int b = a + 1; b < p; ++b) {
+      const double dx = px[b] - xi, dy = py[b] - yi;
+      if (dx * dx + dy * dy < s2) in_intrusion_[present_list_[b]] = 1;
     }
   }
-  last_intrusions_ = count;
+  last_intrusions_ = static_cast<int>(count);
   total_intrusions_ += count;
 }
 

@@ -122,6 +122,7 @@ class Simulator {
   Eigen::ArrayXd flown_, straight_, moving_;  // moving_: 1.0 for present aircraft, else 0.0
   std::vector<uint8_t> present_, in_intrusion_;
   std::vector<int> present_list_;
+  std::vector<double> present_x_, present_y_;  // CountIntrusions' scratch, by present_list_ order
   std::vector<int32_t> actions_;
   double time_s_ = 0;
   int64_t substeps_ = 0;
