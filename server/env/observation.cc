@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
+#include <cstring>
 
 #include "server/core/det_math.h"
 
@@ -12,18 +13,17 @@ namespace {
 constexpr int kStandardOwn = 4, kStandardPerNeighbour = 8;
 constexpr int kBadeaOwn = 4, kBadeaPerNeighbour = 5;
 
-// Features 1..7 of `count` standard neighbour blocks (0 is the present flag), one row f0..f6 per
-// feature (separate restrict parameters: gcc 12 leaves the loop scalar when the rows are derived
-// from one pointer inside), indexed by neighbour rank: the relative position and velocity in the
-// observer's frame (y ahead along the heading h = (sin, cos), x to the right r = (cos, -sin)), the
-// distance, and the time to and distance at the closest point of approach. Branch-free over arrays,
-// so the divisions and square roots of different neighbours share vector instructions.
-__attribute__((noinline)) void StandardNeighbourFeatures(
+// The `count` standard neighbour blocks (kStandardPerNeighbour floats each, block r at
+// out[8 * r]), indexed by neighbour rank: the present flag, the relative position and velocity in
+// the observer's frame (y ahead along the heading h = (sin, cos), x to the right r = (cos, -sin)),
+// the distance, and the time to and distance at the closest point of approach. Branch-free over
+// arrays, so the divisions and square roots of different neighbours share vector instructions,
+// and written whole blocks at a time, so each lands in its observation with one 32-byte copy.
+static_assert(kStandardPerNeighbour == 8, "StandardNeighbourBlocks writes 8 floats per block");
+__attribute__((noinline)) void StandardNeighbourBlocks(
     size_t count, const double* __restrict hs, const double* __restrict hc, double cap_h,
     const double* __restrict rx, const double* __restrict ry, const double* __restrict ux,
-    const double* __restrict uy, const double* __restrict key, float* __restrict f0,
-    float* __restrict f1, float* __restrict f2, float* __restrict f3, float* __restrict f4,
-    float* __restrict f5, float* __restrict f6) {
+    const double* __restrict uy, const double* __restrict key, float* __restrict out) {
   for (size_t r = 0; r < count; ++r) {
     const double uu = ux[r] * ux[r] + uy[r] * uy[r];
     // Hours to closest approach: uu == 0 implies a zero numerator, so dividing by DBL_MIN
@@ -31,13 +31,15 @@ __attribute__((noinline)) void StandardNeighbourFeatures(
     double t_h = -(rx[r] * ux[r] + ry[r] * uy[r]) / std::max(uu, DBL_MIN);
     t_h = std::min(std::max(t_h, 0.0), cap_h);
     const double cx = rx[r] + ux[r] * t_h, cy = ry[r] + uy[r] * t_h;
-    f0[r] = static_cast<float>(rx[r] * hc[r] - ry[r] * hs[r]);
-    f1[r] = static_cast<float>(rx[r] * hs[r] + ry[r] * hc[r]);
-    f2[r] = static_cast<float>(ux[r] * hc[r] - uy[r] * hs[r]);
-    f3[r] = static_cast<float>(ux[r] * hs[r] + uy[r] * hc[r]);
-    f4[r] = static_cast<float>(std::sqrt(key[r]));
-    f5[r] = static_cast<float>(t_h * 3600.0);
-    f6[r] = static_cast<float>(std::sqrt(cx * cx + cy * cy));
+    float* block = out + 8 * r;
+    block[0] = 1.0f;
+    block[1] = static_cast<float>(rx[r] * hc[r] - ry[r] * hs[r]);
+    block[2] = static_cast<float>(rx[r] * hs[r] + ry[r] * hc[r]);
+    block[3] = static_cast<float>(ux[r] * hc[r] - uy[r] * hs[r]);
+    block[4] = static_cast<float>(ux[r] * hs[r] + uy[r] * hc[r]);
+    block[5] = static_cast<float>(std::sqrt(key[r]));
+    block[6] = static_cast<float>(t_h * 3600.0);
+    block[7] = static_cast<float>(std::sqrt(cx * cx + cy * cy));
   }
 }
 }  // namespace
@@ -173,7 +175,7 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
       v->resize(max_pairs);
     }
     s_->pair.out.resize(max_pairs);
-    s_->pair.feature.resize((kStandardPerNeighbour - 1) * max_pairs);
+    s_->pair.blocks.resize(kStandardPerNeighbour * max_pairs);
   }
   size_t pairs = 0;
   for (int i = 0; i < m; ++i) {
@@ -189,17 +191,13 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
   if (!standard || pairs == 0) return;
   // All observers' neighbour pairs in one branch-free pass: the divisions and square roots of
   // different pairs overlap instead of each observer waiting on its own.
-  float* f = s_->pair.feature.data();
-  const size_t stride = max_pairs;
-  StandardNeighbourFeatures(pairs, s_->pair.hs.data(), s_->pair.hc.data(),
-                            config_.cpa_time_cap_s / 3600.0, s_->pair.rx.data(), s_->pair.ry.data(),
-                            s_->pair.ux.data(), s_->pair.uy.data(), s_->pair.key.data(), f,
-                            f + stride, f + 2 * stride, f + 3 * stride, f + 4 * stride,
-                            f + 5 * stride, f + 6 * stride);
+  float* blocks = s_->pair.blocks.data();
+  StandardNeighbourBlocks(pairs, s_->pair.hs.data(), s_->pair.hc.data(),
+                          config_.cpa_time_cap_s / 3600.0, s_->pair.rx.data(), s_->pair.ry.data(),
+                          s_->pair.ux.data(), s_->pair.uy.data(), s_->pair.key.data(), blocks);
   for (size_t q = 0; q < pairs; ++q) {
-    float* nb = s_->pair.out[q];
-    nb[0] = 1.0f;
-    for (int j = 0; j < kStandardPerNeighbour - 1; ++j) nb[1 + j] = f[j * stride + q];
+    std::memcpy(s_->pair.out[q], blocks + kStandardPerNeighbour * q,
+                kStandardPerNeighbour * sizeof(float));
   }
 }
 

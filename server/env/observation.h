@@ -68,11 +68,11 @@ class ObservationBuilder {
     std::vector<double> best_key;
     std::vector<int> best_index;
     // Every (observer, neighbour) pair of one Build as arrays: relative position and velocity,
-    // key, the observer's heading, where its block goes, and the features by row.
+    // key, the observer's heading, where its block goes, and the finished blocks.
     struct PairQueue {
       std::vector<double> rx, ry, ux, uy, key, hs, hc;
       std::vector<float*> out;
-      std::vector<float> feature;
+      std::vector<float> blocks;
     } pair;
   };
   // This thread's scratch.
