@@ -104,17 +104,18 @@ void Simulator::CountIntrusions() {
   int64_t count = 0;
   for (int a = 0; a < p; ++a) {
     const double xi = px[a], yi = py[a];
-    int64_t row = 0;  // 64-bit, the width of the coordinates, so the loop vectorises
-    for (int b = a + 1; b < p; ++b) {
+    // One test for the count and the flags, so they cannot disagree.
+    const auto intrudes = [=](int b) {
       const double dx = px[b] - xi, dy = py[b] - yi;
-      row += dx * dx + dy * dy < s2;
-    }
+      return dx * dx + dy * dy < s2;
+    };
+    int64_t row = 0;  // 64-bit, the width of the coordinates, so the loop vectorises
+    for (int b = a + 1; b < p; ++b) row += intrudes(b);
     if (row == 0) continue;  // the usual case: no intrusion involves aircraft a
     count += row;
     in_intrusion_[present_list_[a]] = 1;
     for (int b = a + 1; b < p; ++b) {
-      const double dx = px[b] - xi, dy = py[b] - yi;
-      if (dx * dx + dy * dy < s2) in_intrusion_[present_list_[b]] = 1;
+      if (intrudes(b)) in_intrusion_[present_list_[b]] = 1;
     }
   }
   last_intrusions_ = static_cast<int>(count);
