@@ -4,7 +4,7 @@
    ZeroMQ echo of a payload of the same size as the step response between the same pyzmq client
    and a trivial C++ echo server (atcsim-echo); with the server sleeping between requests (the
    default) and busy-polling for the next one (--spin-us), and with the client sleeping in recv
-   or spinning; beside two floors on the same socket: prebuilt request bytes with the reply left
+   or spinning, and with the reply in shared memory; beside two floors on the same socket: prebuilt request bytes with the reply left
    undecoded (the server and the transport), and only parsed and viewed (any Python client); and
    an echo whose server spins as long as a step's handling takes (what the server's work alone
    costs a round trip on this machine); and the client's own Python work per step in a hot loop
@@ -19,7 +19,10 @@
    Python client and its I/O thread) with two in flight, and the throughput the machine's cores
    allow at that cost; beside it the pool's in-process step of the same batch on one thread
    (atcsim-bench-core --pool-envs, same run);
-6. two in flight with the server on a CPU of its own and this client on the other (server --cpus;
+6. two in flight with replies in shared memory (what a client on the server's machine gets by
+   default) against the socket (what every row above measures), interleaved, with the CPU per
+   request of each side;
+7. two in flight with the server on a CPU of its own and this client on the other (server --cpus;
    os.sched_setaffinity here), and with the server's I/O thread moved beside the client
    (--io-cpus), interleaved with the unpinned figure: what pinning is worth.
 
@@ -46,6 +49,7 @@ from atcsim.connection import Connection
 BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
 BATCH_SIZES = (1, 16, 64, 256)  # envs per request in the throughput rows
 PINNED_ROUNDS = 3  # cells per mode and batch size in the pinned-against-free table
+SHARED_ROUNDS = 3  # cells per transport, batch size and server in the shared-memory table
 CLIENT_WORK_LOOPS = (7, 2000)  # best of this many timed loops of this many steps each
 
 
@@ -69,15 +73,18 @@ def take_raw_reply(env, actions):
 class StepRoundTrip:
     """Single-env SA steps against one server, timed one round trip at a time."""
 
-    def __init__(self, endpoint, spin_us):
+    def __init__(self, endpoint, spin_us, shared_memory=False):
         self.env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
-                                     endpoint=endpoint, seed=1, spin_us=spin_us)
+                                     endpoint=endpoint, seed=1, spin_us=spin_us,
+                                     shared_memory=shared_memory)
         self.env.reset()
         self.actions = np.random.default_rng(0).uniform(
             -1, 1, (64,) + self.env.action_space.shape).astype(np.float32)
         self.k = 0
-        # The size of one step response (its message and any tensor frame), for the echo payload.
-        self.response_bytes = sum(len(f) for f in take_raw_reply(self.env, self.actions[0]))
+        # The size of one step response on the socket (its message and any tensor frame), for
+        # the echo payload.
+        self.response_bytes = None if shared_memory else sum(
+            len(f) for f in take_raw_reply(self.env, self.actions[0]))
 
     def run(self, count, samples):
         for _ in range(count):
@@ -254,7 +261,7 @@ def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS
     vector_env.step, the connection's send and receive (spliced request, parsed reply, no
     decode) and the parse alone, in microseconds (best of ``repeats`` loops of ``number``)."""
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
-                            endpoint=endpoint, seed=1)
+                            endpoint=endpoint, seed=1, shared_memory=False)
     try:
         env.reset()
         pool, connection = env._pool, env._connection
@@ -308,7 +315,7 @@ def interleaved(runners, iterations, block=250):
     return samples
 
 
-def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None):
+def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None, shared_memory=False):
     """Agent-steps per second with ``num_envs`` envs per request: one request at a time, or
     (pipelined) two in flight over a pool of twice as many envs, the second half stepping while
     the learner takes in the first (what step_async/step_wait are for); with the server's own
@@ -316,7 +323,7 @@ def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None):
     the CPU microseconds per request of each side (CpuClock; None without /proc)."""
     pool_envs = 2 * num_envs if pipelined else num_envs
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, pool_envs,
-                            endpoint=endpoint, seed=2)
+                            endpoint=endpoint, seed=2, shared_memory=shared_memory)
     env.reset()
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (8,) + env.action_space.shape).astype(np.float32)
@@ -397,6 +404,26 @@ def pinned_against_free(free_server, binary, seconds, rounds=PINNED_ROUNDS):
                                     for n, cells in figures.items()}
 
 
+def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS):
+    """Two in flight, for each batch size and server, alternately with replies in shared memory
+    and on the socket: the median agent-steps/s of each over ``rounds`` cells, and the mean CPU
+    per request of each group of threads with shared memory (None without /proc)."""
+    cells = {(n, t): ([], [], []) for n in BATCH_SIZES for t in servers}
+    for _ in range(rounds):
+        for (n, threads), (socket_rates, shared_rates, cpus) in cells.items():
+            server = servers[threads]
+            socket_rates.append(throughput(server.endpoint, n, seconds, True)[0])
+            rate, _, _, cpu_us, _ = throughput(server.endpoint, n, seconds, True,
+                                               server.process.pid, shared_memory=True)
+            shared_rates.append(rate)
+            if cpu_us:
+                cpus.append(cpu_us)
+    return {key: (float(np.median(a)), float(np.median(b)),
+                  {g: float(np.mean([c[g] for c in cpus])) for g in CpuClock.GROUPS}
+                  if cpus else None)
+            for key, (a, b, cpus) in cells.items()}
+
+
 def core_speed(seconds):
     """The in-process figures of atcsim-bench-core in this run: the env's agent-steps per second
     (SA M=20 N=4, one thread) and the pool's microseconds per batched step by batch size."""
@@ -435,7 +462,8 @@ def main():
         for client_spin in (0.0, 1000.0):
             print(f" client {'sleeps in recv' if not client_spin else 'spins up to 1 ms'}:")
             steps = [StepRoundTrip(server.endpoint, client_spin),
-                     StepRoundTrip(spinning.endpoint, client_spin)]
+                     StepRoundTrip(spinning.endpoint, client_spin),
+                     StepRoundTrip(server.endpoint, client_spin, shared_memory=True)]
             echo_rt = EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
             # The floors (sleeping client only: they do not spin), and an echo whose server spins
             # as long as the step's server handles a step (measured here first): what any server
@@ -452,8 +480,8 @@ def main():
                           EchoRoundTrip(busy_endpoint, steps[0].response_bytes, 0.0)]
             clocks = [ServerClock(server.endpoint), ServerClock(spinning.endpoint)]
             try:
-                step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
-                                                                 args.iterations)
+                step_plain, step_spin, step_shared, raw, *floor = interleaved(
+                    steps + [echo_rt] + floors, args.iterations)
                 server_us = [clock.per_request_us() for clock in clocks]
             finally:
                 for runner in steps + [echo_rt] + clocks + floors:
@@ -467,7 +495,8 @@ def main():
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
             rows = [("step, server sleeps", step_plain),
-                    (f"step, server spins {args.server_spin_us} us", step_spin)]
+                    (f"step, server spins {args.server_spin_us} us", step_spin),
+                    ("step, shared memory", step_shared)]
             if floor:
                 rows += [("  floor: bytes, no decode", floor[0]),
                          ("  floor: parse + views", floor[1]),
@@ -531,6 +560,17 @@ def main():
                           f"   {pool_us[n]:9.1f}")
                 print("  (pool step: atcsim-bench-core's in-process step of that many envs on one "
                       "thread, us; the server column less it is what serving a request adds)")
+            shared = shared_against_socket(servers, args.seconds)
+            print(f"\ntwo in flight, replies in shared memory (the default with a local server) "
+                  f"against the socket, interleaved, median of {SHARED_ROUNDS} cells each; CPU "
+                  f"per request (us, mean of the cells) with shared memory:")
+            print(f"  {'envs/request':>12} {'threads':>7} {'socket':>8} {'shared memory':>15}   "
+                  + " ".join(f"{g:>7}" for g in CpuClock.GROUPS) + f" {'total':>7}")
+            for (n, threads), (socket_rate, shared_rate, cpu_us) in shared.items():
+                cpu = (" ".join(f"{cpu_us[g]:7.1f}" for g in CpuClock.GROUPS) +
+                       f" {sum(cpu_us.values()):7.1f}") if cpu_us else ""
+                print(f"  {n:>12} {threads:>7} {socket_rate / 1e6:7.2f}M {shared_rate / 1e6:6.2f}M "
+                      f"({shared_rate / socket_rate:4.2f}x)   {cpu}")
             pinning = pinned_against_free(servers[1], binary, args.seconds)
             if pinning:
                 a, b, figures = pinning

@@ -60,6 +60,9 @@ int main(int argc, char** argv) {
   flags.Define("max-unsent-reply-bytes", "536870912",
                "a client whose replies the server still holds unsent beyond this (it is not "
                "reading them) gets RESOURCE_EXHAUSTED for steps and resets");
+  flags.Define("max-shared-memory-bytes", "1073741824",
+               "cap on the shared-memory reply slots of all pools (clients on this machine ask "
+               "for them); 0 refuses every request for slots");
   flags.Define("spin-us", "0",
                "busy-poll this long for the next request before sleeping (lower latency for "
                "clients that reply fast, at the cost of CPU); 0 sleeps at once");
@@ -86,7 +89,7 @@ int main(int argc, char** argv) {
   }
   atcsim::ServiceOptions options;
   long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent,
-      max_queued, spin_us, log_burst;
+      max_shared, max_queued, spin_us, log_burst;
   double idle, log_rate;
   for (const Status& parsed :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
@@ -94,6 +97,7 @@ int main(int argc, char** argv) {
         flags.GetInt("max-pools-per-client", &max_pools),
         flags.GetInt("max-request-bytes", &max_bytes),
         flags.GetInt("max-unsent-reply-bytes", &max_unsent),
+        flags.GetInt("max-shared-memory-bytes", &max_shared),
         flags.GetInt("max-queued-requests", &max_queued), flags.GetDouble("idle-timeout-s", &idle),
         flags.GetInt("spin-us", &spin_us), flags.GetDouble("log-lines-per-s", &log_rate),
         flags.GetInt("log-burst", &log_burst)}) {
@@ -116,6 +120,7 @@ int main(int argc, char** argv) {
                          Range{"max-pools-per-client", double(max_pools), 1, kU32},
                          Range{"max-request-bytes", double(max_bytes), 1024, kNoMax},
                          Range{"max-unsent-reply-bytes", double(max_unsent), 0, kNoMax},
+                         Range{"max-shared-memory-bytes", double(max_shared), 0, kNoMax},
                          Range{"max-queued-requests", double(max_queued), 1, 1000000},
                          Range{"spin-us", double(spin_us), 0, 1000000},
                          Range{"log-burst", double(log_burst), 1, 1000000}}) {
@@ -161,6 +166,7 @@ int main(int argc, char** argv) {
   options.max_pools_per_client = static_cast<uint32_t>(max_pools);
   options.max_request_bytes = static_cast<uint64_t>(max_bytes);
   options.max_unsent_reply_bytes = static_cast<uint64_t>(max_unsent);
+  options.max_shared_memory_bytes = static_cast<uint64_t>(max_shared);
   options.max_queued_requests = static_cast<int>(max_queued);
   options.idle_timeout_s = idle;
 

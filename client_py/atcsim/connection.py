@@ -17,6 +17,7 @@ PROTOCOL_VERSION = 1
 # 45 vs 19 us for a 10 KB step request here), so small requests are copied.
 _ZERO_COPY_BYTES = 1 << 16
 _BODIES = ("hello", "make", "reset", "step", "close", "stats")
+_REPLY_SLOT_TAG = b"\x18"  # Request.reply_slot: field 3, varint
 
 
 def varint(value: int) -> bytes:
@@ -64,9 +65,11 @@ class StepEncoder:
         self._version = version + b"\x10"  # field 2 (request_id), varint
         self._body = head[len(version):]
 
-    def encode(self, request_id: int, data: bytes) -> bytes:
-        """The serialised request with this id and actions blob."""
-        return b"".join((self._version, varint(request_id), self._body, data))
+    def encode(self, request_id: int, data: bytes, reply_slot: int | None = None) -> bytes:
+        """The serialised request with this id and actions blob, and the reply slot (field 3,
+        between the id and the body) of a shared-memory pool if one is named."""
+        slot = b"" if reply_slot is None else _REPLY_SLOT_TAG + varint(reply_slot)
+        return b"".join((self._version, varint(request_id), slot, self._body, data))
 
 
 class Connection:
@@ -103,12 +106,15 @@ class Connection:
         self._timeout_s = value
         self._default_rcvtimeo = max(1, int(value * 1000))
 
-    def send(self, kind: str, message) -> int:
-        """Sends a request whose body is ``message`` (a ``pb.<Kind>Request``); returns its id."""
+    def send(self, kind: str, message, reply_slot: int | None = None) -> int:
+        """Sends a request whose body is ``message`` (a ``pb.<Kind>Request``), with the reply
+        slot of a shared-memory pool if given; returns its id."""
         if kind not in _BODIES:
             raise ValueError(f"unknown request kind {kind!r}; one of {_BODIES}")
         request = pb.Request()
         getattr(request, kind).CopyFrom(message)
+        if reply_slot is not None:
+            request.reply_slot = reply_slot
         return self.send_request(request)
 
     def send_request(self, request: "pb.Request") -> int:
@@ -123,11 +129,12 @@ class Connection:
         self._outstanding.add(request_id)
         return request_id
 
-    def send_encoded(self, encoder: "StepEncoder", data: bytes) -> int:
-        """Sends the request ``encoder`` makes of ``data`` under a fresh id; returns the id. The
-        step hot path: no message objects at all."""
+    def send_encoded(self, encoder: "StepEncoder", data: bytes,
+                     reply_slot: int | None = None) -> int:
+        """Sends the request ``encoder`` makes of ``data`` (and the reply slot) under a fresh
+        id; returns the id. The step hot path: no message objects at all."""
         request_id = next(self._ids)
-        payload = encoder.encode(request_id, data)
+        payload = encoder.encode(request_id, data, reply_slot)
         self._socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
         self._outstanding.add(request_id)
         return request_id

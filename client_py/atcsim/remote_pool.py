@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import mmap
+import os
+import weakref
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -18,6 +21,97 @@ _F32 = np.dtype("<f4")
 _BOOL = np.dtype(np.bool_)
 # Step encoders kept for env id subsets; past this many the cache starts over.
 _MAX_SUBSET_ENCODERS = 64
+# Reply slots a pool asks for when shared memory is on: a request in flight holds one until its
+# reply is copied out, and requests beyond this many in flight get their replies on the socket.
+DEFAULT_SHARED_MEMORY_SLOTS = 4
+_LOCAL_HOSTS = ("127.", "localhost", "[::1]")
+# Blobs at least this large are viewed in their slot, which they then hold while any array
+# views them; smaller ones are copied out (cheaper than the view's bookkeeping).
+_VIEW_SLOT_BYTES = 32 << 10
+
+
+class _SlotHolder(np.ndarray):
+    """The bytes of one reply slot as the base of every array viewing them. numpy makes a
+    view's base the first array up the chain that owns its data or is of another type, so with
+    a type of their own these bytes stay the views' base, and their finalizer runs only when
+    the last view is gone."""
+
+
+def endpoint_is_local(endpoint: str) -> bool:
+    """Whether a server at ``endpoint`` runs on this machine, where its shared memory can be
+    mapped: an ipc:// or inproc:// endpoint, or tcp:// on a loopback address."""
+    if endpoint.startswith(("ipc://", "inproc://")):
+        return True
+    host = endpoint[len("tcp://"):] if endpoint.startswith("tcp://") else ""
+    return host.startswith(_LOCAL_HOSTS)
+
+
+class SharedSlots:
+    """A pool's reply slots (MakeResponse.shared_memory), mapped read-only, and which of them
+    are free: a request that names a slot holds it until its reply has been copied out."""
+
+    def __init__(self, wire: "pb.SharedMemory"):
+        """Maps the object; raises OSError when this process cannot (another machine, another
+        user, a name already gone)."""
+        import _posixshmem  # CPython's shm_open, without multiprocessing's resource tracker
+
+        self.name, self.slots, self.slot_bytes = wire.name, wire.slots, wire.slot_bytes
+        size = self.slots * self.slot_bytes
+        fd = _posixshmem.shm_open(self.name, os.O_RDONLY, mode=0)
+        try:
+            if os.fstat(fd).st_size < size:
+                raise OSError(f"shared memory {self.name} holds {os.fstat(fd).st_size} bytes, "
+                              f"not the {size} its {self.slots} slots need")
+            self._map = mmap.mmap(fd, size, mmap.MAP_SHARED, mmap.PROT_READ)
+        finally:
+            os.close(fd)
+        self._free = list(range(self.slots - 1, -1, -1))  # take() hands out slot 0 first
+        self._held: set = set()  # slots whose blob arrays still view
+        self.viewed = 0  # how many blobs were viewed in place rather than copied
+
+    def take(self) -> Optional[int]:
+        """A free slot for a request to name, or None when every slot is in flight."""
+        return self._free.pop() if self._free else None
+
+    def give_back(self, slot: int) -> None:
+        """Frees a slot whose reply has been read (or whose request failed), unless arrays
+        still view it; a slot already free stays free once."""
+        if slot not in self._held and slot not in self._free:
+            self._free.append(slot)
+
+    def _release(self, slot: int) -> None:
+        self._held.discard(slot)
+        self.give_back(slot)
+
+    def record(self, slot: int, dtype: np.dtype) -> np.ndarray:
+        """The blob at the start of a slot as one record of ``dtype``. A small blob is copied
+        out; a large one is viewed in place, read-only, and holds the slot while any array
+        views it (give_back leaves it alone until then): the client names it in no request
+        meanwhile, so the server never overwrites it."""
+        if dtype.itemsize > self.slot_bytes:
+            raise AtcsimError("PROTOCOL", f"a blob of {dtype.itemsize} bytes does not fit a "
+                              f"slot of {self.slot_bytes}")
+        start = slot * self.slot_bytes
+        if dtype.itemsize < _VIEW_SLOT_BYTES:
+            record = np.ndarray((), dtype, self._map, start).copy()
+            record.flags.writeable = False  # read-only, as every decoded batch is
+            return record
+        holder = np.frombuffer(self._map, np.uint8, dtype.itemsize, start).view(_SlotHolder)
+        self._held.add(slot)
+        weakref.finalize(holder, self._release, slot)
+        self.viewed += 1
+        return holder.view(dtype).reshape(())
+
+    def read(self, slot: int) -> bytes:
+        """A copy of a whole slot (for decoders that read the Tensors' offsets)."""
+        return self._map[slot * self.slot_bytes:(slot + 1) * self.slot_bytes]
+
+    def close(self) -> None:
+        """Unmaps the slots (left to the garbage collector while an array still views them)."""
+        try:
+            self._map.close()
+        except BufferError:
+            pass
 
 
 def tensor_bytes(t: "pb.Tensor", frames: Sequence = (), packed: bytes = b""):
@@ -116,6 +210,19 @@ class Batch:
             state=tensor_to_numpy(b.state, frames) if b.HasField("state") else None)
 
     @staticmethod
+    def from_record(b: "pb.Batch", record: np.ndarray, layout: PackedLayout,
+                    env_ids: np.ndarray) -> "Batch":
+        """A batch whose arrays are the fields of a packed blob viewed as one record (plain
+        ndarrays even where the record is of a subclass)."""
+        field = np.asarray if type(record) is not np.ndarray else (lambda a: a)
+        return Batch(env_ids, field(record["obs"]), field(record["reward"]),
+                     field(record["terminated"]), field(record["truncated"]),
+                     field(record["active"]), field(record["present"]),
+                     field(record["autoreset"]),
+                     [metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
+                     field(record["state"]) if layout.with_state else None)
+
+    @staticmethod
     def decode_packed(b: "pb.Batch", layout: PackedLayout, env_ids: np.ndarray,
                       frames: Sequence) -> "Batch":
         """Decodes a packed_tensors batch: every array views the blob (Batch.packed, or the one
@@ -136,17 +243,16 @@ class Batch:
             # ZeroMQ may hand a frame over at any address; a copy (bytes data is 16-byte
             # aligned, like Batch.packed's) is cheaper than misaligned float arrays downstream.
             record = np.ndarray((), layout.dtype, bytes(blob))
-            obs = record["obs"]
-        return Batch(env_ids, obs, record["reward"], record["terminated"], record["truncated"],
-                     record["active"], record["present"], record["autoreset"],
-                     [metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
-                     record["state"] if layout.with_state else None)
+        return Batch.from_record(b, record, layout, env_ids)
 
     @staticmethod
-    def from_proto(b: "pb.Batch", frames: Sequence = ()) -> "Batch":
-        """Decodes any batch from what its Tensors say (dtype, shape, frame, offset)."""
+    def from_proto(b: "pb.Batch", frames: Sequence = (), blob: Optional[bytes] = None) -> "Batch":
+        """Decodes any batch from what its Tensors say (dtype, shape, frame, offset); ``blob``
+        stands for Batch.packed (the bytes of a reply slot, for one)."""
+        packed = b.packed if blob is None else blob
+
         def array(t):
-            return tensor_to_numpy(t, frames, b.packed)
+            return tensor_to_numpy(t, frames, packed)
 
         return Batch(
             env_ids=np.array(b.env_ids, dtype=np.int64), obs=array(b.obs),
@@ -176,28 +282,55 @@ class RemotePool:
 
     def __init__(self, connection: Connection, config: ConfigLike, num_envs: int,
                  seeds: Optional[Sequence[int]] = None, base_seed: int = 0,
-                 with_state: bool = False, layout: str = "packed"):
+                 with_state: bool = False, layout: str = "packed",
+                 shared_memory: Optional[bool] = None,
+                 shared_memory_slots: int = DEFAULT_SHARED_MEMORY_SLOTS):
         """``layout``: how batch tensors travel. "packed" (the default): all in one blob, inside
         the message under 32 KiB and else in a frame after it, which the arrays view in place;
         "frames": tensors of 32 KiB or more in frames of their own; "inline": every tensor inside
-        the message (single-frame replies, for clients that read no multipart messages)."""
+        the message (single-frame replies, for clients that read no multipart messages).
+
+        ``shared_memory``: a packed pool's replies written by the server into reply slots that
+        this process maps, and copied out of them, instead of sent through the socket (a
+        server on this machine, run by this user). None (the default): on when the endpoint is
+        local (``endpoint_is_local``) and the mapping works, else the socket; True: required
+        (an error if the server cannot make the slots or this process cannot map them);
+        False: off. ``shared_memory_slots``: how many replies can be in flight in slots."""
         if layout not in _LAYOUTS:
             raise ValueError(f"layout={layout!r}: one of {_LAYOUTS}")
+        if shared_memory and layout != "packed":
+            raise ValueError(f"shared_memory needs layout='packed', not {layout!r}")
         self.connection = connection
+        self._closed = True  # until the server has made the pool
+        self.shared_slots: Optional[SharedSlots] = None
+        want_shared = layout == "packed" and (endpoint_is_local(connection.endpoint)
+                                              if shared_memory is None else bool(shared_memory))
         request = pb.MakeRequest(config=config_to_proto(config), num_envs=num_envs,
                                  base_seed=base_seed, with_state=with_state,
                                  tensor_frames=layout == "frames",
-                                 packed_tensors=layout == "packed")
+                                 packed_tensors=layout == "packed",
+                                 shared_memory_slots=shared_memory_slots if want_shared else 0)
         if seeds is not None:
             request.seeds.extend(int(s) for s in seeds)
-        made = connection.call("make", request)
+        try:
+            made = connection.call("make", request)
+        except AtcsimError as error:
+            if shared_memory is not None or not want_shared or "shared" not in error.message:
+                raise
+            # Auto: a server that cannot give shared memory (its cap, a full /dev/shm) still
+            # serves the pool over the socket.
+            request.shared_memory_slots = 0
+            made = connection.call("make", request)
         self.pool_id = made.pool_id
+        self._closed = False
+        if want_shared:
+            self.shared_slots = self._map_slots(made, required=bool(shared_memory))
         self.num_envs = num_envs
         self.spec = EnvSpec.from_proto(made.spec)
         self.layout = layout
         self.with_state = with_state
         self._packed_layouts: Dict[int, PackedLayout] = {}  # by batch size
-        self._closed = False
+        self._slot_of: Dict[int, int] = {}  # the reply slot of each request in flight with one
         # The env ids each request in flight asked for, to decode its batch without reading
         # them back.
         self._all_ids = np.arange(num_envs, dtype=np.int64)
@@ -206,6 +339,35 @@ class RemotePool:
         self._step_encoder = StepEncoder(
             self.pool_id, (num_envs, self.spec.num_agents, self.spec.action_dim))
         self._subset_encoders: Dict[tuple, tuple] = {}  # see _encoder_for
+
+    def _map_slots(self, made: "pb.MakeResponse", required: bool) -> Optional[SharedSlots]:
+        """Maps the slots the server made; None where it made none or they cannot be mapped
+        and shared memory was not required (the replies then come on the socket)."""
+        if not made.HasField("shared_memory"):
+            problem = "the server made no shared memory (it predates the capability)"
+        else:
+            try:
+                return SharedSlots(made.shared_memory)
+            except OSError as error:
+                problem = (f"cannot map the pool's shared memory {made.shared_memory.name}: "
+                           f"{error} (the client must run on the server's machine, as its user)")
+        if required:
+            self.close()
+            raise AtcsimError("UNAVAILABLE", problem + "; make the env with shared_memory=False")
+        return None
+
+    def _take_slot(self) -> Optional[int]:
+        return self.shared_slots.take() if self.shared_slots is not None else None
+
+    def _sent(self, request_id: int, ids: np.ndarray, slot: Optional[int]) -> int:
+        self._ids_in_flight[request_id] = ids
+        if slot is not None:
+            self._slot_of[request_id] = slot
+        return request_id
+
+    def _give_back(self, slot: Optional[int]) -> None:
+        if slot is not None:
+            self.shared_slots.give_back(slot)
 
     def reset_async(self, env_ids: Optional[Sequence[int]] = None,
                     seeds: Optional[Sequence[int]] = None, scenario_set: Optional[str] = None,
@@ -221,9 +383,12 @@ class RemotePool:
         if scenario_set is not None:
             request.scenario_set = scenario_set
             request.scenario_indices.extend(int(i) for i in scenario_indices or ())
-        request_id = self.connection.send("reset", request)
-        self._ids_in_flight[request_id] = ids
-        return request_id
+        slot = self._take_slot()
+        try:
+            return self._sent(self.connection.send("reset", request, slot), ids, slot)
+        except BaseException:
+            self._give_back(slot)
+            raise
 
     def step_async(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> int:
         """Sends a step with actions [B, A, action_dim]; returns the request id for ``wait``."""
@@ -234,11 +399,18 @@ class RemotePool:
             encoder, ids = self._step_encoder, self._all_ids
         else:
             encoder, ids = self._encoder_for(env_ids)
+        slot = self._take_slot()
+        try:
+            return self._send_step(a, env_ids, encoder, ids, slot)
+        except BaseException:
+            self._give_back(slot)
+            raise
+
+    def _send_step(self, a: np.ndarray, env_ids, encoder: Optional[StepEncoder], ids,
+                   slot: Optional[int]) -> int:
         # tobytes() writes C order whatever the array's strides.
         if encoder is not None and a.shape == encoder.shape and encoder.usable:
-            request_id = self.connection.send_encoded(encoder, a.tobytes())
-            self._ids_in_flight[request_id] = ids
-            return request_id
+            return self._sent(self.connection.send_encoded(encoder, a.tobytes(), slot), ids, slot)
         # Wrong shapes and ids no encoder takes (which the server or protobuf names in its
         # error) take the message path: a fresh message filled in place. Reusing one would keep
         # every old actions blob in the message's arena (upb frees it only with the message).
@@ -253,9 +425,9 @@ class RemotePool:
         tensor.dtype = pb.FLOAT32
         tensor.shape.extend(a.shape)
         tensor.data = a.tobytes()
-        request_id = self.connection.send_request(request)
-        self._ids_in_flight[request_id] = ids
-        return request_id
+        if slot is not None:
+            request.reply_slot = slot
+        return self._sent(self.connection.send_request(request), ids, slot)
 
     def _encoder_for(self, env_ids):
         """The step encoder of these env ids and the ids as a read-only int64 array, cached by
@@ -284,24 +456,43 @@ class RemotePool:
         try:
             body, frames = self.connection.recv_with_frames(request_id)
         except AtcsimTimeout:
-            raise  # still in flight: a later wait may get it
+            raise  # still in flight (and its slot held): a later wait may get it
         except Exception:
             self._ids_in_flight.pop(request_id, None)
+            self._give_back(self._slot_of.pop(request_id, None))
             raise
-        return self.decode(body, self._ids_in_flight.pop(request_id, None), frames)
+        slot = self._slot_of.pop(request_id, None)
+        ids = self._ids_in_flight.pop(request_id, None)
+        try:
+            return self.decode(body, ids, frames, slot)
+        finally:
+            self._give_back(slot)  # a slot its arrays view comes back when they go
 
-    def decode(self, body: "pb.Batch", env_ids: Optional[np.ndarray], frames: Sequence) -> Batch:
+    def decode(self, body: "pb.Batch", env_ids: Optional[np.ndarray], frames: Sequence,
+               slot: Optional[int] = None) -> Batch:
         """Decodes a reset or step reply of this pool that asked for ``env_ids`` (None: read
-        them off the message) the fast way its layout allows."""
+        them off the message) and named reply slot ``slot``, the fast way its layout allows."""
+        if body.HasField("shared_slot"):
+            if slot is None or body.shared_slot != slot:
+                raise AtcsimError("PROTOCOL", f"a reply in slot {body.shared_slot} to a request "
+                                  f"that named {slot}")
+            if env_ids is None:
+                return Batch.from_proto(body, (), self.shared_slots.read(slot))
+            layout = self._packed_layout(len(env_ids))
+            return Batch.from_record(body, self.shared_slots.record(slot, layout.dtype), layout,
+                                     env_ids)
         if self.layout == "packed":
             if env_ids is None:
                 return Batch.from_proto(body, frames)
-            layout = self._packed_layouts.get(len(env_ids))
-            if layout is None:  # one per batch size seen, at most num_envs
-                layout = self._packed_layouts[len(env_ids)] = PackedLayout(
-                    self.spec, len(env_ids), self.with_state)
-            return Batch.decode_packed(body, layout, env_ids, frames)
+            return Batch.decode_packed(body, self._packed_layout(len(env_ids)), env_ids, frames)
         return Batch.decode(body, self.spec, env_ids, frames)
+
+    def _packed_layout(self, num_envs: int) -> PackedLayout:
+        layout = self._packed_layouts.get(num_envs)
+        if layout is None:  # one per batch size seen, at most num_envs
+            layout = self._packed_layouts[num_envs] = PackedLayout(
+                self.spec, num_envs, self.with_state)
+        return layout
 
     def reset(self, **kwargs) -> Batch:
         """Resets envs and waits; see ``reset_async`` for the arguments."""
@@ -316,5 +507,7 @@ class RemotePool:
         must not stall the learner's shutdown (its idle timeout reclaims the pool anyway)."""
         if not self._closed:
             self._closed = True
+            if self.shared_slots is not None:
+                self.shared_slots.close()
             request_id = self.connection.send("close", pb.CloseRequest(pool_id=self.pool_id))
             self.connection.recv(request_id, timeout_s=timeout_s)

@@ -22,17 +22,24 @@ class AtcsimVectorEnv:
 
     ``step_async``/``step_wait`` pipeline requests, and both take ``env_ids`` so a learner can
     step half its envs while it computes on the other half.
+
+    ``shared_memory``: with a server on this machine (the private one, or a local endpoint),
+    replies are written into shared memory that this process maps and copies them out of,
+    instead of travelling through the socket; None (the default) uses it where it works, True
+    requires it, False keeps to the socket (``RemotePool``). Either way the arrays are the same.
     """
 
     def __init__(self, config: ConfigLike, num_envs: int, endpoint: Optional[str] = None,
                  seed: int = 0, seeds: Optional[Sequence[int]] = None, threads: int = 1,
-                 timeout_s: float = 60.0, spin_us: float = 0.0, with_state: bool = False):
+                 timeout_s: float = 60.0, spin_us: float = 0.0, with_state: bool = False,
+                 shared_memory: Optional[bool] = None):
         self._server = LocalServer(threads=threads) if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
                                       timeout_s=timeout_s, spin_us=spin_us)
         try:
             self._pool = RemotePool(self._connection, config, num_envs, seeds=seeds,
-                                    base_seed=seed, with_state=with_state)
+                                    base_seed=seed, with_state=with_state,
+                                    shared_memory=shared_memory)
         except Exception:
             self.close()
             raise

@@ -16,7 +16,8 @@ enum class StatusCode : int {
   kNotFound = 2,            // an unknown pool, env or env name
   kFailedPrecondition = 3,  // a valid request in the wrong state (e.g. step before reset)
   kResourceExhausted = 4,   // over a configured cap or size limit
-  kUnavailable = 5,         // the generator could not meet the requested density
+  kUnavailable = 5,         // the generator could not meet the requested density, or the
+                            // machine has no shared memory to give
   kInternal = 6,            // a bug: should never be seen
   kProtocol = 7,            // undecodable bytes, wrong protocol version, unknown message
 };

@@ -35,10 +35,12 @@ class TensorPlacer {
         out->set_frame(frames_->back().frame);
         return;
       case TensorLayout::kPacked:
+      case TensorLayout::kShared:
         packed_end_ = (packed_end_ + kPackedAlignment - 1) / kPackedAlignment * kPackedAlignment;
         frames_->push_back({data.data(), bytes, 1, packed_end_});
         packed_end_ += bytes;
-        out->set_frame(1);
+        // A shared-memory blob is in no frame (Tensor.frame 0); the service writes the pieces.
+        if (layout_ == TensorLayout::kPacked) out->set_frame(1);
         out->set_offset(frames_->back().offset);
         assert(num_packed_ < kMaxTensors);
         packed_[num_packed_++] = out;
@@ -52,6 +54,7 @@ class TensorPlacer {
   // of its own costs a small reply more than the copy.
   void Finish(v1::Batch* out) {
     if (layout_ != TensorLayout::kPacked || packed_end_ >= kTensorFrameMinBytes) {
+      // kShared: the pieces stay in *frames_ for the service to write into the reply slot.
       out->clear_packed();
       return;
     }
@@ -146,7 +149,9 @@ size_t MaxPackedBlobBytes(const EnvSpec& spec, size_t envs, bool with_state) {
 void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out, size_t written) {
   for (const TensorFrame* piece = begin; piece != end; ++piece) {
     std::memset(out + written, 0, piece->offset - written);
-    std::memcpy(out + piece->offset, piece->data, piece->size);
+    // A piece already in place (observations the pool wrote into a reply slot) stays.
+    if (piece->data != out + piece->offset)
+      std::memcpy(out + piece->offset, piece->data, piece->size);
     written = piece->offset + piece->size;
   }
 }
@@ -160,6 +165,7 @@ void ClearBatchKeepingBuffers(v1::Batch* batch) {
     t->Clear();  // keeps the shape's and the data's capacity
   }
   if (batch->has_state()) batch->mutable_state()->Clear();
+  batch->clear_shared_slot();
 }
 
 void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, TensorLayout layout,

@@ -23,6 +23,8 @@ enum class TensorLayout {
   kLargeFrames,  // tensors of at least kTensorFrameMinBytes in frames of their own
   kPacked,       // all tensors in one blob, each at a kPackedAlignment multiple: Batch.packed
                  // when under kTensorFrameMinBytes, else one frame
+  kShared,       // kPacked's blob, whatever its size, for the caller to write into a reply slot
+                 // of shared memory: its pieces go to *frames, and no Tensor names a frame
 };
 
 // Bytes that travel out of band: `size` bytes from `data`, `offset` bytes into the `frame`-th
@@ -51,7 +53,8 @@ size_t MaxPackedBlobBytes(const EnvSpec& spec, size_t envs, bool with_state);
 
 // Writes the pieces [begin, end) of one frame, in offset order, into `out` (as long as the last
 // piece's end), the gaps between them zero; the first `written` bytes of `out` are already
-// filled (the pieces start at or after them).
+// filled (the pieces start at or after them), and a piece whose data is already at its place
+// in `out` is left as it is.
 void WriteFramePieces(const TensorFrame* begin, const TensorFrame* end, char* out,
                       size_t written = 0);
 
@@ -61,7 +64,8 @@ void ClearBatchKeepingBuffers(v1::Batch* batch);
 
 // Fills a wire batch from a pool result. Tensors that `layout` sends out of band are left out
 // of the message (Tensor.frame and Tensor.offset say where they are) and appended to *frames,
-// in frame and offset order; `frames` may be null only for kInline.
+// in frame and offset order; `frames` may be null only for kInline. For kShared the caller
+// writes the pieces (WriteFramePieces) and sets Batch.shared_slot.
 void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
                   TensorLayout layout = TensorLayout::kInline,
                   std::vector<TensorFrame>* frames = nullptr);

@@ -29,6 +29,23 @@ class ScopedSeconds {
   Clock::time_point start_;
 };
 
+// For the length of one reset or step naming a reply slot, the pool writes the observations
+// straight into the slot, where the packed blob starts with them: the blob is then not copied.
+class ObsInReplySlot {
+ public:
+  ObsInReplySlot(FloatArray* obs, char* slot, size_t bytes) : obs_(slot ? obs : nullptr) {
+    if (obs_) obs_->Borrow(slot, bytes);
+  }
+  ~ObsInReplySlot() {
+    if (obs_) obs_->EndBorrow();
+  }
+  ObsInReplySlot(const ObsInReplySlot&) = delete;
+  ObsInReplySlot& operator=(const ObsInReplySlot&) = delete;
+
+ private:
+  FloatArray* obs_;
+};
+
 }  // namespace
 
 Service::Service(const ServiceOptions& options)
@@ -44,10 +61,39 @@ void Service::DetachBatch() {
   if (response_.has_reset()) (void)response_.unsafe_arena_release_reset();
 }
 
-void Service::ReplyBatch(PoolEntry& entry, bool reset) {
+Status Service::CheckReplySlot(const v1::Request& request, const PoolEntry& entry) const {
+  if (!request.has_reply_slot()) return Status::Ok();
+  if (entry.slots == 0) {
+    return InvalidField("reply_slot", request.reply_slot(),
+                        "this pool was made without shared_memory_slots");
+  }
+  if (request.reply_slot() >= entry.slots) {
+    return InvalidField("reply_slot", request.reply_slot(),
+                        "must be below the pool's " + std::to_string(entry.slots) + " slots");
+  }
+  return Status::Ok();
+}
+
+char* Service::ReplySlot(const v1::Request& request, PoolEntry& entry) {
+  if (!request.has_reply_slot()) return nullptr;
+  return entry.shared->data() + size_t{request.reply_slot()} * entry.slot_bytes;
+}
+
+void Service::ReplyBatch(PoolEntry& entry, bool reset, const v1::Request& request) {
   ClearBatchKeepingBuffers(&batch_);
-  BatchToProto(entry.result, entry.pool->spec(), &batch_, entry.layout, &reply_frames_);
-  KeepFrameInObsBlock(&entry.result);
+  if (char* slot = ReplySlot(request, entry)) {
+    BatchToProto(entry.result, entry.pool->spec(), &batch_, TensorLayout::kShared, &reply_frames_);
+    // The observations are there already (ObsInReplySlot): WriteFramePieces skips them.
+    WriteFramePieces(reply_frames_.data(), reply_frames_.data() + reply_frames_.size(), slot);
+    reply_frames_.clear();
+    batch_.set_shared_slot(request.reply_slot());
+    // The client maps the object before it names a slot, so the name has served its purpose:
+    // without it, a server that dies leaves nothing behind in /dev/shm.
+    entry.shared->Unlink();
+  } else {
+    BatchToProto(entry.result, entry.pool->spec(), &batch_, entry.layout, &reply_frames_);
+    KeepFrameInObsBlock(&entry.result);
+  }
   if (reset) {
     response_.unsafe_arena_set_allocated_reset(&batch_);
   } else {
@@ -133,7 +179,10 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
   response_.clear_body();
   response_.mutable_status()->Clear();
   response_.set_request_id(request.request_id());
-  Status status = Dispatch(client, request, now_s, &response_);
+  Status status =
+      request.has_reply_slot() && !request.has_step() && !request.has_reset()
+          ? InvalidField("reply_slot", request.reply_slot(), "is for reset and step requests only")
+          : Dispatch(client, request, now_s, &response_);
   if (!status.ok()) return ErrorResponse(request.request_id(), status);
   StatusToProto(status, response_.mutable_status());
   response_.SerializeToString(&serialized_);
@@ -180,10 +229,31 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
     return Status(StatusCode::kResourceExhausted,
                   "this client already holds " + std::to_string(owned) + " pools (the cap)");
   }
+  if (req.shared_memory_slots() > kMaxSharedMemorySlots) {
+    return InvalidField("make.shared_memory_slots", req.shared_memory_slots(),
+                        "must be at most " + std::to_string(kMaxSharedMemorySlots));
+  }
   std::vector<uint64_t> seeds(req.seeds().begin(), req.seeds().end());
   std::unique_ptr<Pool> pool;
   ATCSIM_RETURN_IF_ERROR(
       Pool::Create(config, req.num_envs(), seeds, req.base_seed(), req.with_state(), &pool));
+  std::unique_ptr<SharedMemory> shared;
+  size_t slot_bytes = 0;
+  if (req.shared_memory_slots() > 0) {
+    // Whole cache lines per slot, so that the server writing one slot and the client reading
+    // the next never share a line.
+    slot_bytes =
+        (MaxPackedBlobBytes(pool->spec(), req.num_envs(), req.with_state()) + 63) / 64 * 64;
+    const uint64_t bytes = uint64_t{req.shared_memory_slots()} * slot_bytes;
+    if (total_shared_bytes_ + bytes > options_.max_shared_memory_bytes) {
+      return Status(StatusCode::kResourceExhausted,
+                    "make.shared_memory_slots=" + std::to_string(req.shared_memory_slots()) + ": " +
+                        std::to_string(bytes) + " bytes of shared memory would pass the cap of " +
+                        std::to_string(options_.max_shared_memory_bytes) +
+                        " over all pools (--max-shared-memory-bytes)");
+    }
+    ATCSIM_RETURN_IF_ERROR(SharedMemory::Create(options_.shared_memory_prefix, bytes, &shared));
+  }
   const uint64_t id = next_pool_id_++;
   out->set_pool_id(id);
   EnvSpecToProto(pool->spec(), pool->config(), out->mutable_spec());
@@ -192,9 +262,10 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   PoolEntry& entry = pools_[id];
   entry.owner = client;
   entry.pool = std::move(pool);
-  entry.layout = req.packed_tensors()  ? TensorLayout::kPacked
-                 : req.tensor_frames() ? TensorLayout::kLargeFrames
-                                       : TensorLayout::kInline;
+  // With reply slots, a request that names none gets the packed blob on the socket.
+  entry.layout = req.packed_tensors() || shared ? TensorLayout::kPacked
+                 : req.tensor_frames()          ? TensorLayout::kLargeFrames
+                                                : TensorLayout::kInline;
   if (entry.layout == TensorLayout::kPacked) {
     // Room behind the observations for the rest of a packed blob of the whole pool (an upper
     // bound for any subset), so that KeepFrameInObsBlock can send the blob from their block.
@@ -202,6 +273,16 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
     const size_t envs = req.num_envs();
     entry.result.obs_tail_bytes = MaxPackedBlobBytes(spec, envs, req.with_state()) -
                                   envs * spec.num_agents * spec.obs_dim * sizeof(float);
+  }
+  if (shared) {
+    entry.slots = req.shared_memory_slots();
+    entry.slot_bytes = slot_bytes;
+    total_shared_bytes_ += shared->size();
+    v1::SharedMemory* wire = out->mutable_shared_memory();
+    wire->set_name(shared->name());
+    wire->set_slots(entry.slots);
+    wire->set_slot_bytes(slot_bytes);
+    entry.shared = std::move(shared);
   }
   entry.last_used_s = now_s;
   return Status::Ok();
@@ -214,8 +295,8 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       v1::HelloResponse* out = response->mutable_hello();
       out->set_protocol_version(kProtocolVersion);
       out->set_server_version(kServerVersion);
-      for (const char* c :
-           {"autoreset", "scenario_sets", "state", "params", "tensor_frames", "packed_tensors"}) {
+      for (const char* c : {"autoreset", "scenario_sets", "state", "params", "tensor_frames",
+                            "packed_tensors", "shared_memory"}) {
         out->add_capabilities(c);
       }
       for (const std::string& name : EnvNames()) out->add_env_names(name);
@@ -241,8 +322,11 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
         return Status(StatusCode::kInvalidArgument, "reset.scenario_indices needs scenario_set");
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+      ATCSIM_RETURN_IF_ERROR(CheckReplySlot(request, *entry));
+      const ObsInReplySlot in_slot(&entry->result.obs, ReplySlot(request, *entry),
+                                   entry->slot_bytes);
       ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
-      ReplyBatch(*entry, /*reset=*/true);
+      ReplyBatch(*entry, /*reset=*/true, request);
       return Status::Ok();
     }
     case v1::Request::kStep: {
@@ -250,15 +334,18 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       PoolEntry* entry;
       ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
       entry->last_used_s = now_s;
+      ATCSIM_RETURN_IF_ERROR(CheckReplySlot(request, *entry));
       const size_t envs = req.env_ids_size() ? req.env_ids_size() : entry->pool->num_envs();
       std::vector<float>& actions = actions_;  // reused: no allocation per step
       ATCSIM_RETURN_IF_ERROR(DecodeActions(req.actions(), envs, entry->pool->spec(), &actions));
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+      const ObsInReplySlot in_slot(&entry->result.obs, ReplySlot(request, *entry),
+                                   entry->slot_bytes);
       ATCSIM_RETURN_IF_ERROR(
           entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
       env_steps_ += envs;
       for (uint8_t a : entry->result.active) agent_steps_ += a;
-      ReplyBatch(*entry, /*reset=*/false);
+      ReplyBatch(*entry, /*reset=*/false, request);
       return Status::Ok();
     }
     case v1::Request::kClose: {
@@ -284,6 +371,7 @@ std::map<uint64_t, Service::PoolEntry>::iterator Service::ErasePool(
   const Pool& pool = *it->second.pool;
   total_envs_ -= pool.num_envs();
   total_aircraft_ -= uint64_t(pool.num_envs()) * pool.spec().num_agents;
+  if (it->second.shared) total_shared_bytes_ -= it->second.shared->size();
   return pools_.erase(it);
 }
 

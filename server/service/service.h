@@ -15,8 +15,12 @@
 #include "server/pool/pool.h"
 #include "server/pool/thread_pool.h"
 #include "server/service/codec.h"
+#include "server/service/shared_memory.h"
 
 namespace atcsim {
+
+// The most reply slots one pool may have.
+inline constexpr uint32_t kMaxSharedMemorySlots = 64;
 
 // The wire protocol version this build speaks.
 inline constexpr uint32_t kProtocolVersion = 1;
@@ -39,6 +43,10 @@ struct ServiceOptions {
   // Requests of one client that the socket queues in the server; while that many wait, ZeroMQ
   // stops reading the client's connection, so the rest wait in the client (none are lost).
   int max_queued_requests = 16;
+  // Bytes of shared-memory reply slots over all pools (MakeRequest.shared_memory_slots).
+  uint64_t max_shared_memory_bytes = 1ull << 30;
+  // How the names of those objects start (a '/' then no other '/').
+  std::string shared_memory_prefix = "/atcsim";
   // CPUs of ZeroMQ's own threads (its I/O thread and reaper), each one this process may use
   // (ValidateCpus); empty: those of the thread that makes the Server. With the serve loop kept
   // to other CPUs, the I/O thread runs beside a co-located learner instead of preempting the
@@ -93,6 +101,9 @@ class Service {
     double last_used_s = 0;
     BatchResult result;                           // reused output buffers
     TensorLayout layout = TensorLayout::kInline;  // how its batches' tensors travel
+    std::unique_ptr<SharedMemory> shared;         // its reply slots, if it was made with some
+    uint32_t slots = 0;
+    size_t slot_bytes = 0;
   };
 
   Status Dispatch(const std::string& client, const v1::Request& request, double now_s,
@@ -103,9 +114,14 @@ class Service {
   // Removes a pool and returns its envs and aircraft to the caps; returns the next entry.
   std::map<uint64_t, PoolEntry>::iterator ErasePool(std::map<uint64_t, PoolEntry>::iterator it);
   void FillStats(v1::StatsResponse* out, double now_s) const;
+  // The reply slot a request names in the pool's shared memory (CheckReplySlot passed); null
+  // for none.
+  static char* ReplySlot(const v1::Request& request, PoolEntry& entry);
+  // Checks a request's reply slot (none, or one of the pool's) before the pool changes.
+  Status CheckReplySlot(const v1::Request& request, const PoolEntry& entry) const;
   // Fills batch_ and lends it to response_ (the response Dispatch fills) as the reset or step
-  // body.
-  void ReplyBatch(PoolEntry& entry, bool reset);
+  // body; with a reply slot (CheckReplySlot passed), the packed blob goes there.
+  void ReplyBatch(PoolEntry& entry, bool reset, const v1::Request& request);
   // Where the reply's first frame starts with the observations and their block has room for
   // the rest of it, writes the rest there and moves the block to reply_block_ (the pool
   // allocates a new one at its next call): a big reply is then not copied into a frame.
@@ -117,7 +133,7 @@ class Service {
   ThreadPool threads_;
   std::map<uint64_t, PoolEntry> pools_;
   uint64_t next_pool_id_ = 1;
-  uint64_t total_envs_ = 0, total_aircraft_ = 0;
+  uint64_t total_envs_ = 0, total_aircraft_ = 0, total_shared_bytes_ = 0;
   uint64_t requests_ = 0, errors_ = 0, env_steps_ = 0, agent_steps_ = 0, reclaimed_ = 0;
   double start_s_ = -1;
   double handle_s_ = 0, send_s_ = 0;  // StatsResponse.handle_s / send_s

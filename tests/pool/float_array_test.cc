@@ -55,6 +55,40 @@ TEST_CASE("FloatArray resizes within its block and hands the block over") {
     CHECK(a.data() == nullptr);  // NOLINT(bugprone-use-after-move): the moved-from state
     CHECK(a.size() == 0);
   }
+
+  SECTION("a borrowed block takes the writes, and the array's own block comes back after") {
+    a.Resize(8);
+    float* own = a.data();
+    alignas(16) float slot[16] = {};
+    a.Borrow(slot, sizeof(slot));
+    CHECK(a.borrowing());
+    CHECK(a.data() == slot);
+    CHECK(a.size() == 8);
+    CHECK(a.capacity_bytes() == sizeof(slot));
+    a.Resize(12, sizeof(slot));  // fits: still the slot
+    a[11] = 4.5f;
+    CHECK(slot[11] == 4.5f);
+    CHECK(a.Release() == nullptr);  // not the array's to hand over
+    CHECK(a.data() == slot);
+    a.EndBorrow();
+    CHECK_FALSE(a.borrowing());
+    CHECK(a.data() == own);
+    CHECK(a.size() == 0);  // 12 floats do not fit its own 8
+    a.EndBorrow();         // a no-op
+    CHECK(a.data() == own);
+  }
+
+  SECTION("a borrowing array that outgrows the borrowed block goes back to its own") {
+    alignas(16) float slot[4] = {};
+    a.Borrow(slot, sizeof(slot));  // with no block of its own yet
+    a.Resize(2);
+    CHECK(a.data() == slot);
+    a.Resize(64);
+    CHECK_FALSE(a.borrowing());
+    CHECK(a.data() != slot);
+    CHECK(a.capacity_bytes() >= 64 * sizeof(float));
+    a[63] = 1.0f;  // its own memory: the destructor frees it, and not the slot
+  }
 }
 
 }  // namespace

@@ -51,3 +51,14 @@ def test_throughput_counts_agent_steps_and_cpu_per_request(server):
     # Two SA envs of 20 aircraft: at most 40 transitions a request, at least one.
     assert 1 <= per_request <= 40
     assert cpu_us is None or all(v >= 0 for v in cpu_us.values())
+
+
+def test_shared_against_socket_measures_both_transports(server):
+    figures = bench.shared_against_socket({1: server}, 0.2, rounds=1)
+    assert set(figures) == {(n, 1) for n in bench.BATCH_SIZES}
+    for socket_rate, shared_rate, cpu_us in figures.values():
+        assert socket_rate > 0 and shared_rate > 0
+        assert cpu_us is None or set(cpu_us) == set(bench.CpuClock.GROUPS)
+    with Connection(server.endpoint) as conn:
+        stats = conn.call("stats", pb.StatsRequest())
+    assert stats.pools == 0  # every cell closed its pool

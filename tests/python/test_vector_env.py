@@ -118,7 +118,7 @@ def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, 
 
     conn = Connection(server.endpoint, timeout_s=30)
     pool = RemotePool(conn, {"env": "PA", "num_aircraft": aircraft}, envs, base_seed=2,
-                      with_state=True, layout=layout)
+                      with_state=True, layout=layout, shared_memory=False)
     rng = np.random.default_rng(4)
     fields = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
               "autoreset", "state")
@@ -156,14 +156,15 @@ def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, 
 
 def test_every_layout_gives_the_same_batches(server):
     """Pools made with each tensor layout (inline is what a client that reads single-frame
-    replies gets) see the same numbers."""
+    replies gets), and a packed one with its replies in shared memory, see the same numbers."""
     from atcsim.connection import Connection
     from atcsim.remote_pool import RemotePool
 
     config = {"env": "SA", "num_aircraft": 20}
     conn = Connection(server.endpoint, timeout_s=30)
-    pools = [RemotePool(conn, config, 16, base_seed=7, layout=layout)
+    pools = [RemotePool(conn, config, 16, base_seed=7, layout=layout, shared_memory=False)
              for layout in ("packed", "frames", "inline")]
+    pools.append(RemotePool(conn, config, 16, base_seed=7, shared_memory=True))
     batches = [pool.reset() for pool in pools]
     rng = np.random.default_rng(1)
     fields = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset")
@@ -177,6 +178,7 @@ def test_every_layout_gives_the_same_batches(server):
                 assert np.array_equal(first, getattr(other, name)), name
     # Read-only views of the frame, like the arrays that view the message bytes.
     assert not batches[0].obs.flags.writeable and not batches[0].obs.flags.owndata
+    assert not batches[3].obs.flags.writeable and not batches[3].obs.flags.owndata
     with pytest.raises(ValueError, match="layout='zipped'"):
         RemotePool(conn, config, 1, layout="zipped")
     for pool in pools:
@@ -202,7 +204,8 @@ def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server
 
     conn = Connection(server.endpoint, timeout_s=30)
     # 16 envs x 20 aircraft: a blob over 32 KiB, so it travels as a frame.
-    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 20}, 16, base_seed=1, with_state=True)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 20}, 16, base_seed=1, with_state=True,
+                      shared_memory=False)
     request_id = pool.reset_async()
     ids = pool._ids_in_flight.pop(request_id)
     body, frames = conn.recv_with_frames(request_id)

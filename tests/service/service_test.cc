@@ -1,8 +1,11 @@
 #include "server/service/service.h"
 
+#include <fcntl.h>
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <google/protobuf/stubs/logging.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <chrono>
@@ -287,6 +290,180 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
     CHECK(end == blob.size());
   }
   CHECK(Advertises(&service, "packed_tensors"));
+}
+
+// The packed blob of the last reply of a packed_tensors pool: its packed field, or the frame
+// assembled from the service's pieces.
+std::string AssembledBlob(const Service& service, const v1::Batch& batch) {
+  std::string blob = batch.packed();
+  for (const TensorFrame& piece : service.reply_frames()) {
+    blob.resize(piece.offset, '\0');
+    blob.append(static_cast<const char*>(piece.data), piece.size);
+  }
+  return blob;
+}
+
+// Maps a pool's shared memory by name, as a client on the same machine does; null on failure.
+const char* MapShared(const v1::SharedMemory& shared) {
+  const int fd = shm_open(shared.name().c_str(), O_RDONLY, 0);
+  if (fd < 0) return nullptr;
+  void* data = mmap(nullptr, shared.slots() * shared.slot_bytes(), PROT_READ, MAP_SHARED, fd, 0);
+  close(fd);
+  return data == MAP_FAILED ? nullptr : static_cast<const char*>(data);
+}
+
+bool NameExists(const std::string& name) {
+  const int fd = shm_open(name.c_str(), O_RDONLY, 0);
+  if (fd >= 0) close(fd);
+  return fd >= 0;
+}
+
+TEST_CASE("A shared-memory pool writes the packed blob into the slot a request names") {
+  // A blob of a few KB (a packed pool sends it inside the message) and one over 32 KiB (in a
+  // frame): in a slot, both are the same bytes.
+  const int envs = GENERATE(3, 16);
+  const int aircraft = envs == 3 ? 7 : 20;
+  Service service(ServiceOptions{});
+  v1::Request shared_make = MakeRequest("PA", aircraft, envs);
+  shared_make.mutable_make()->set_shared_memory_slots(3);
+  shared_make.mutable_make()->set_with_state(true);
+  v1::Request packed_make = MakeRequest("PA", aircraft, envs);
+  packed_make.mutable_make()->set_packed_tensors(true);
+  packed_make.mutable_make()->set_with_state(true);
+  const v1::MakeResponse made = Call(&service, shared_make).make();
+  const uint64_t pool = made.pool_id();
+  const uint64_t reference = Call(&service, packed_make).make().pool_id();
+  const v1::SharedMemory& shared = made.shared_memory();
+  CHECK(shared.slots() == 3);
+  CHECK(shared.slot_bytes() % 64 == 0);
+  CHECK(shared.name().rfind("/atcsim-", 0) == 0);
+  const char* slots = MapShared(shared);
+  REQUIRE(slots != nullptr);
+
+  // Each request goes to the shared pool (with a slot or without) and to the reference pool;
+  // the shared one's blob must be the reference's, byte for byte.
+  const auto both = [&](bool reset, int slot) {
+    v1::Request r = NewRequest(7);
+    if (reset) {
+      r.mutable_reset();
+    } else {
+      SetActions(r.mutable_step()->mutable_actions(), envs, aircraft, 1, 0.5f);
+    }
+    const auto set_pool = [&](uint64_t id) {
+      reset ? r.mutable_reset()->set_pool_id(id) : r.mutable_step()->set_pool_id(id);
+    };
+    set_pool(reference);
+    const v1::Response want = Call(&service, r);
+    REQUIRE(want.status().code() == v1::OK);
+    const std::string want_blob = AssembledBlob(service, reset ? want.reset() : want.step());
+    set_pool(pool);
+    if (slot >= 0) r.set_reply_slot(slot);
+    const v1::Response got = Call(&service, r);
+    REQUIRE(got.status().code() == v1::OK);
+    const v1::Batch& g = reset ? got.reset() : got.step();
+    const v1::Batch& w = reset ? want.reset() : want.step();
+    CHECK(g.env_ids_size() == envs);
+    CHECK(g.episodes_size() == w.episodes_size());
+    if (slot < 0) {  // no slot: the packed pool's reply
+      CHECK_FALSE(g.has_shared_slot());
+      CHECK(AssembledBlob(service, g) == want_blob);
+      return;
+    }
+    REQUIRE(g.has_shared_slot());
+    CHECK(g.shared_slot() == static_cast<uint32_t>(slot));
+    CHECK(g.packed().empty());
+    CHECK(service.reply_frames().empty());  // nothing goes on the socket but the message
+    size_t block_bytes = 0;
+    CHECK(service.TakeFrameBlock(1, &block_bytes) == nullptr);
+    REQUIRE(want_blob.size() <= shared.slot_bytes());
+    CHECK(std::memcmp(slots + slot * shared.slot_bytes(), want_blob.data(), want_blob.size()) == 0);
+    for (const v1::Tensor* t : {&g.obs(), &g.reward(), &g.active(), &g.autoreset(), &g.state()}) {
+      CHECK(t->frame() == 0);
+      CHECK(t->data().empty());
+    }
+    CHECK(g.obs().offset() == w.obs().offset());
+    CHECK(g.state().offset() == w.state().offset());
+  };
+
+  CHECK(NameExists(shared.name()));
+  both(/*reset=*/true, 2);
+  // Named once, the object's name goes: nothing is left if the server dies from here on.
+  CHECK_FALSE(NameExists(shared.name()));
+  both(/*reset=*/false, -1);
+  both(/*reset=*/false, 0);
+  both(/*reset=*/false, 0);
+  for (size_t k = 0; k < shared.slot_bytes(); ++k) {
+    REQUIRE(slots[shared.slot_bytes() + k] == 0);  // slot 1 was never named
+  }
+
+  SECTION("a bad slot is refused, naming it, and neither pool nor slot changes") {
+    v1::Request r = NewRequest(8);
+    r.mutable_step()->set_pool_id(pool);
+    SetActions(r.mutable_step()->mutable_actions(), envs, aircraft, 1, 0.5f);
+    const std::string slot0(slots, shared.slot_bytes());
+    for (uint32_t bad : {3u, 64u, 4000000000u}) {
+      r.set_reply_slot(bad);
+      const v1::Response refused = Call(&service, r);
+      CHECK(refused.status().code() == v1::INVALID_ARGUMENT);
+      CHECK_THAT(refused.status().message(), Catch::Contains("reply_slot=" + std::to_string(bad)));
+      CHECK_THAT(refused.status().message(), Catch::Contains("3 slots"));
+    }
+    CHECK(std::string(slots, shared.slot_bytes()) == slot0);
+    both(/*reset=*/false, 0);  // still in step with the reference pool
+  }
+  SECTION("a slot for a pool without shared memory, or on another request, is refused") {
+    v1::Request r = NewRequest(9);
+    r.mutable_step()->set_pool_id(reference);
+    SetActions(r.mutable_step()->mutable_actions(), envs, aircraft, 1, 0.5f);
+    r.set_reply_slot(0);
+    const v1::Response refused = Call(&service, r);
+    CHECK(refused.status().code() == v1::INVALID_ARGUMENT);
+    CHECK_THAT(refused.status().message(), Catch::Contains("without shared_memory_slots"));
+    v1::Request close = NewRequest(10);
+    close.mutable_close()->set_pool_id(pool);
+    close.set_reply_slot(0);
+    const v1::Response not_closed = Call(&service, close);
+    CHECK(not_closed.status().code() == v1::INVALID_ARGUMENT);
+    CHECK_THAT(not_closed.status().message(), Catch::Contains("reset and step requests only"));
+    CHECK(service.num_pools() == 2);
+    both(/*reset=*/false, 1);  // neither pool moved
+  }
+  munmap(const_cast<char*>(slots), shared.slots() * shared.slot_bytes());
+  CHECK(Advertises(&service, "shared_memory"));
+}
+
+TEST_CASE("Shared memory over the slot or byte caps is refused and makes no pool") {
+  ServiceOptions options;
+  v1::Request make = MakeRequest("SA", 20, 64);
+  make.mutable_make()->set_shared_memory_slots(4);
+  {
+    Service probe(options);
+    const v1::MakeResponse made = Call(&probe, make).make();
+    options.max_shared_memory_bytes = 4 * made.shared_memory().slot_bytes();  // room for one
+    CHECK(made.shared_memory().slot_bytes() >= 64 * 20 * (36 + 1) * 4);
+  }
+  Service service(options);
+  SECTION("more than kMaxSharedMemorySlots") {
+    make.mutable_make()->set_shared_memory_slots(kMaxSharedMemorySlots + 1);
+    const v1::Response refused = Call(&service, make);
+    CHECK(refused.status().code() == v1::INVALID_ARGUMENT);
+    CHECK_THAT(refused.status().message(), Catch::Contains("make.shared_memory_slots=65"));
+    CHECK(service.num_pools() == 0);
+  }
+  SECTION("past the bytes cap, until a pool that holds shared memory closes") {
+    const v1::Response first = Call(&service, make);
+    REQUIRE(first.status().code() == v1::OK);
+    const v1::Response second = Call(&service, make);
+    CHECK(second.status().code() == v1::RESOURCE_EXHAUSTED);
+    CHECK_THAT(second.status().message(), Catch::Contains("--max-shared-memory-bytes"));
+    CHECK(service.num_pools() == 1);
+    CHECK(NameExists(first.make().shared_memory().name()));
+    v1::Request close = NewRequest();
+    close.mutable_close()->set_pool_id(first.make().pool_id());
+    REQUIRE(Call(&service, close).status().code() == v1::OK);
+    CHECK_FALSE(NameExists(first.make().shared_memory().name()));  // closing unlinks it
+    CHECK(Call(&service, make).status().code() == v1::OK);
+  }
 }
 
 TEST_CASE("A steady stream of steps allocates only the parsed request's actions string") {
