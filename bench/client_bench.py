@@ -4,7 +4,7 @@
    ZeroMQ echo of a payload of the same size as the step response between the same pyzmq client
    and a trivial C++ echo server (atcsim-echo); with the server sleeping between requests (the
    default) and busy-polling for the next one (--spin-us), and with the client sleeping in recv
-   or spinning, and with the reply in shared memory; beside two floors on the same socket: prebuilt request bytes with the reply left
+   or spinning; beside two floors on the same socket: prebuilt request bytes with the reply left
    undecoded (the server and the transport), and only parsed and viewed (any Python client); and
    an echo whose server spins as long as a step's handling takes (what the server's work alone
    costs a round trip on this machine); and the client's own Python work per step in a hot loop
@@ -73,18 +73,17 @@ def take_raw_reply(env, actions):
 class StepRoundTrip:
     """Single-env SA steps against one server, timed one round trip at a time."""
 
-    def __init__(self, endpoint, spin_us, shared_memory=False):
+    def __init__(self, endpoint, spin_us):
+        # A single env's batch takes the socket whatever the pool (SHARED_MEMORY_MIN_BYTES).
         self.env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
                                      endpoint=endpoint, seed=1, spin_us=spin_us,
-                                     shared_memory=shared_memory)
+                                     shared_memory=False)
         self.env.reset()
         self.actions = np.random.default_rng(0).uniform(
             -1, 1, (64,) + self.env.action_space.shape).astype(np.float32)
         self.k = 0
-        # The size of one step response on the socket (its message and any tensor frame), for
-        # the echo payload.
-        self.response_bytes = None if shared_memory else sum(
-            len(f) for f in take_raw_reply(self.env, self.actions[0]))
+        # The size of one step response (its message and any tensor frame), for the echo payload.
+        self.response_bytes = sum(len(f) for f in take_raw_reply(self.env, self.actions[0]))
 
     def run(self, count, samples):
         for _ in range(count):
@@ -405,23 +404,26 @@ def pinned_against_free(free_server, binary, seconds, rounds=PINNED_ROUNDS):
 
 
 def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS):
-    """Two in flight, for each batch size and server, alternately with replies in shared memory
-    and on the socket: the median agent-steps/s of each over ``rounds`` cells, and the mean CPU
-    per request of each group of threads with shared memory (None without /proc)."""
-    cells = {(n, t): ([], [], []) for n in BATCH_SIZES for t in servers}
+    """Two in flight, for each batch size and server, alternately with replies on the socket
+    and in shared memory: for each transport the median agent-steps/s over ``rounds`` cells
+    and the mean CPU per request of each group of threads (None without /proc)."""
+    cells = {(n, t): (([], []), ([], [])) for n in BATCH_SIZES for t in servers}
     for _ in range(rounds):
-        for (n, threads), (socket_rates, shared_rates, cpus) in cells.items():
+        for (n, threads), transports in cells.items():
             server = servers[threads]
-            socket_rates.append(throughput(server.endpoint, n, seconds, True)[0])
-            rate, _, _, cpu_us, _ = throughput(server.endpoint, n, seconds, True,
-                                               server.process.pid, shared_memory=True)
-            shared_rates.append(rate)
-            if cpu_us:
-                cpus.append(cpu_us)
-    return {key: (float(np.median(a)), float(np.median(b)),
-                  {g: float(np.mean([c[g] for c in cpus])) for g in CpuClock.GROUPS}
-                  if cpus else None)
-            for key, (a, b, cpus) in cells.items()}
+            for (rates, cpus), shared in zip(transports, (False, True)):
+                rate, _, _, cpu_us, _ = throughput(server.endpoint, n, seconds, True,
+                                                   server.process.pid, shared_memory=shared)
+                rates.append(rate)
+                if cpu_us:
+                    cpus.append(cpu_us)
+
+    def summary(rates, cpus):
+        mean_cpu = ({g: float(np.mean([c[g] for c in cpus])) for g in CpuClock.GROUPS}
+                    if cpus else None)
+        return float(np.median(rates)), mean_cpu
+
+    return {key: tuple(summary(*t) for t in transports) for key, transports in cells.items()}
 
 
 def core_speed(seconds):
@@ -462,8 +464,7 @@ def main():
         for client_spin in (0.0, 1000.0):
             print(f" client {'sleeps in recv' if not client_spin else 'spins up to 1 ms'}:")
             steps = [StepRoundTrip(server.endpoint, client_spin),
-                     StepRoundTrip(spinning.endpoint, client_spin),
-                     StepRoundTrip(server.endpoint, client_spin, shared_memory=True)]
+                     StepRoundTrip(spinning.endpoint, client_spin)]
             echo_rt = EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
             # The floors (sleeping client only: they do not spin), and an echo whose server spins
             # as long as the step's server handles a step (measured here first): what any server
@@ -480,8 +481,8 @@ def main():
                           EchoRoundTrip(busy_endpoint, steps[0].response_bytes, 0.0)]
             clocks = [ServerClock(server.endpoint), ServerClock(spinning.endpoint)]
             try:
-                step_plain, step_spin, step_shared, raw, *floor = interleaved(
-                    steps + [echo_rt] + floors, args.iterations)
+                step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
+                                                                 args.iterations)
                 server_us = [clock.per_request_us() for clock in clocks]
             finally:
                 for runner in steps + [echo_rt] + clocks + floors:
@@ -495,8 +496,7 @@ def main():
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
             rows = [("step, server sleeps", step_plain),
-                    (f"step, server spins {args.server_spin_us} us", step_spin),
-                    ("step, shared memory", step_shared)]
+                    (f"step, server spins {args.server_spin_us} us", step_spin)]
             if floor:
                 rows += [("  floor: bytes, no decode", floor[0]),
                          ("  floor: parse + views", floor[1]),
@@ -561,16 +561,26 @@ def main():
                 print("  (pool step: atcsim-bench-core's in-process step of that many envs on one "
                       "thread, us; the server column less it is what serving a request adds)")
             shared = shared_against_socket(servers, args.seconds)
-            print(f"\ntwo in flight, replies in shared memory (the default with a local server) "
-                  f"against the socket, interleaved, median of {SHARED_ROUNDS} cells each; CPU "
-                  f"per request (us, mean of the cells) with shared memory:")
+            print(f"\ntwo in flight, replies on the socket and in shared memory (the default with "
+                  f"a local server), interleaved, median of {SHARED_ROUNDS} cells each; CPU per "
+                  f"request (us, mean of the cells): total = server + its I/O thread, client + "
+                  f"its I/O thread:")
             print(f"  {'envs/request':>12} {'threads':>7} {'socket':>8} {'shared memory':>15}   "
-                  + " ".join(f"{g:>7}" for g in CpuClock.GROUPS) + f" {'total':>7}")
-            for (n, threads), (socket_rate, shared_rate, cpu_us) in shared.items():
-                cpu = (" ".join(f"{cpu_us[g]:7.1f}" for g in CpuClock.GROUPS) +
-                       f" {sum(cpu_us.values()):7.1f}") if cpu_us else ""
-                print(f"  {n:>12} {threads:>7} {socket_rate / 1e6:7.2f}M {shared_rate / 1e6:6.2f}M "
-                      f"({shared_rate / socket_rate:4.2f}x)   {cpu}")
+                  f"{'CPU socket':>22} {'CPU shared memory':>22}")
+
+            def split(cpu_us):
+                if not cpu_us:
+                    return f"{'':>22}"
+                server_side = cpu_us["server"] + cpu_us["server io"]
+                client_side = cpu_us["client"] + cpu_us["client io"]
+                return (f"{server_side + client_side:7.1f} = {server_side:5.1f} + "
+                        f"{client_side:5.1f}")
+
+            for (n, threads), ((socket_rate, socket_cpu), (shared_rate, shared_cpu)) in (
+                    shared.items()):
+                print(f"  {n:>12} {threads:>7} {socket_rate / 1e6:7.2f}M "
+                      f"{shared_rate / 1e6:6.2f}M ({shared_rate / socket_rate:4.2f}x)   "
+                      f"{split(socket_cpu)} {split(shared_cpu)}")
             pinning = pinned_against_free(servers[1], binary, args.seconds)
             if pinning:
                 a, b, figures = pinning

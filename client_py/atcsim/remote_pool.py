@@ -25,9 +25,10 @@ _MAX_SUBSET_ENCODERS = 64
 # reply is copied out, and requests beyond this many in flight get their replies on the socket.
 DEFAULT_SHARED_MEMORY_SLOTS = 4
 _LOCAL_HOSTS = ("127.", "localhost", "[::1]")
-# Blobs at least this large are viewed in their slot, which they then hold while any array
-# views them; smaller ones are copied out (cheaper than the view's bookkeeping).
-_VIEW_SLOT_BYTES = 32 << 10
+# Batches whose packed blob is smaller than this take the socket even in a shared-memory pool:
+# inside the reply message (Batch.packed) they cost less than a slot's bookkeeping (README,
+# "Python client over loopback"). The server uses the same line between message and frame.
+SHARED_MEMORY_MIN_BYTES = 32 << 10
 
 
 class _SlotHolder(np.ndarray):
@@ -67,7 +68,7 @@ class SharedSlots:
             os.close(fd)
         self._free = list(range(self.slots - 1, -1, -1))  # take() hands out slot 0 first
         self._held: set = set()  # slots whose blob arrays still view
-        self.viewed = 0  # how many blobs were viewed in place rather than copied
+        self.viewed = 0  # how many blobs were viewed in their slot
 
     def take(self) -> Optional[int]:
         """A free slot for a request to name, or None when every slot is in flight."""
@@ -84,18 +85,13 @@ class SharedSlots:
         self.give_back(slot)
 
     def record(self, slot: int, dtype: np.dtype) -> np.ndarray:
-        """The blob at the start of a slot as one record of ``dtype``. A small blob is copied
-        out; a large one is viewed in place, read-only, and holds the slot while any array
-        views it (give_back leaves it alone until then): the client names it in no request
-        meanwhile, so the server never overwrites it."""
+        """The blob at the start of a slot as one record of ``dtype``, viewed in place,
+        read-only; it holds the slot while any array views it (give_back leaves it alone until
+        then): the client names it in no request meanwhile, so the server never overwrites it."""
         if dtype.itemsize > self.slot_bytes:
             raise AtcsimError("PROTOCOL", f"a blob of {dtype.itemsize} bytes does not fit a "
                               f"slot of {self.slot_bytes}")
         start = slot * self.slot_bytes
-        if dtype.itemsize < _VIEW_SLOT_BYTES:
-            record = np.ndarray((), dtype, self._map, start).copy()
-            record.flags.writeable = False  # read-only, as every decoded batch is
-            return record
         holder = np.frombuffer(self._map, np.uint8, dtype.itemsize, start).view(_SlotHolder)
         self._held.add(slot)
         weakref.finalize(holder, self._release, slot)
@@ -356,8 +352,14 @@ class RemotePool:
             raise AtcsimError("UNAVAILABLE", problem + "; make the env with shared_memory=False")
         return None
 
-    def _take_slot(self) -> Optional[int]:
-        return self.shared_slots.take() if self.shared_slots is not None else None
+    def _take_slot(self, num_envs: int) -> Optional[int]:
+        """A slot for a request of ``num_envs`` envs, or None: the socket for a small batch,
+        for a pool without slots and while every slot is held."""
+        if self.shared_slots is None or not 0 < num_envs <= self.num_envs:
+            return None
+        if self._packed_layout(num_envs).size < SHARED_MEMORY_MIN_BYTES:
+            return None
+        return self.shared_slots.take()
 
     def _sent(self, request_id: int, ids: np.ndarray, slot: Optional[int]) -> int:
         self._ids_in_flight[request_id] = ids
@@ -383,7 +385,7 @@ class RemotePool:
         if scenario_set is not None:
             request.scenario_set = scenario_set
             request.scenario_indices.extend(int(i) for i in scenario_indices or ())
-        slot = self._take_slot()
+        slot = self._take_slot(len(ids))
         try:
             return self._sent(self.connection.send("reset", request, slot), ids, slot)
         except BaseException:
@@ -399,7 +401,7 @@ class RemotePool:
             encoder, ids = self._step_encoder, self._all_ids
         else:
             encoder, ids = self._encoder_for(env_ids)
-        slot = self._take_slot()
+        slot = self._take_slot(len(ids) if ids is not None else 0)  # no slot for odd ids
         try:
             return self._send_step(a, env_ids, encoder, ids, slot)
         except BaseException:

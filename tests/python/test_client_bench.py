@@ -56,9 +56,10 @@ def test_throughput_counts_agent_steps_and_cpu_per_request(server):
 def test_shared_against_socket_measures_both_transports(server):
     figures = bench.shared_against_socket({1: server}, 0.2, rounds=1)
     assert set(figures) == {(n, 1) for n in bench.BATCH_SIZES}
-    for socket_rate, shared_rate, cpu_us in figures.values():
-        assert socket_rate > 0 and shared_rate > 0
-        assert cpu_us is None or set(cpu_us) == set(bench.CpuClock.GROUPS)
+    for transports in figures.values():
+        for rate, cpu_us in transports:
+            assert rate > 0
+            assert cpu_us is None or set(cpu_us) == set(bench.CpuClock.GROUPS)
     with Connection(server.endpoint) as conn:
         stats = conn.call("stats", pb.StatsRequest())
     assert stats.pools == 0  # every cell closed its pool

@@ -29,11 +29,12 @@ def assert_same(a, b):
     assert a.episodes == b.episodes
 
 
-@pytest.mark.parametrize("aircraft,envs", [(5, 4), (20, 16)])
+@pytest.mark.parametrize("aircraft,envs", [(5, 4), (20, 32)])
 def test_shared_memory_gives_the_socket_batches(server, aircraft, envs):
     """A pool whose replies come in shared memory sees what a socket pool of the same seeds
-    sees: small blobs (copied out of their slot) and large ones (viewed in it), full and partial
-    batches, two requests in flight, episodes that end and autoresets."""
+    sees: large blobs (viewed in their slot) and small ones (on the socket even here), full and
+    partial batches, two requests in flight read out of order, episodes that end and
+    autoresets."""
     conn = Connection(server.endpoint, timeout_s=30)
     config = {"env": "PA", "num_aircraft": aircraft}
     shared = RemotePool(conn, config, envs, base_seed=3, with_state=True, shared_memory=True)
@@ -59,7 +60,7 @@ def test_shared_memory_gives_the_socket_batches(server, aircraft, envs):
         assert not got_a.obs.flags.writeable and not got_a.state.flags.writeable
         assert got_a.obs.flags.aligned and got_a.state.flags.aligned
     assert ended > 0 or aircraft >= 10
-    # Only the big pool's blobs are viewed in place; the small ones are copied.
+    # Only the big pool's batches (full and half: 16 envs of 20 aircraft are 47 KB) use slots.
     assert (shared.shared_slots.viewed > 0) == (aircraft >= 10)
     shared.close()
     socket.close()
@@ -108,7 +109,8 @@ def test_the_name_goes_at_the_first_reply_and_nothing_is_left(server_factory):
     nothing in /dev/shm), and when a pool closes before that."""
     server = server_factory()
     conn = Connection(server.endpoint, timeout_s=30)
-    pool = RemotePool(conn, "SA", 2, shared_memory=True)
+    big = {"env": "SA", "num_aircraft": 20}  # a blob over SHARED_MEMORY_MIN_BYTES
+    pool = RemotePool(conn, big, 16, shared_memory=True)
     name = pool.shared_slots.name
     assert os.path.exists(shm_path(name))
     pool.reset()
@@ -211,3 +213,20 @@ def test_step_encoder_writes_the_reply_slot_as_protobuf_does():
         request.step.actions.shape.extend(shape)
         request.step.actions.data = data
         assert encoder.encode(77, data, slot) == request.SerializeToString()
+
+
+def test_small_batches_take_the_socket(server):
+    """A batch whose blob is under SHARED_MEMORY_MIN_BYTES comes inside the reply message even
+    in a shared-memory pool (cheaper there); a large one in a slot."""
+    from atcsim.remote_pool import SHARED_MEMORY_MIN_BYTES
+
+    pool = RemotePool(Connection(server.endpoint), {"env": "SA", "num_aircraft": 20}, 16,
+                      shared_memory=True)
+    assert pool._packed_layout(16).size >= SHARED_MEMORY_MIN_BYTES > pool._packed_layout(4).size
+    slots = pool.shared_slots
+    pool.reset()
+    assert slots.viewed == 1
+    actions = np.zeros((4,) + tuple(pool._step_encoder.shape[1:]), np.float32)
+    small = pool.step(actions, [0, 5, 9, 12])
+    assert slots.viewed == 1 and small.obs.shape[0] == 4
+    pool.close()
