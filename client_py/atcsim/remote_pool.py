@@ -21,8 +21,9 @@ _F32 = np.dtype("<f4")
 _BOOL = np.dtype(np.bool_)
 # Step encoders kept for env id subsets; past this many the cache starts over.
 _MAX_SUBSET_ENCODERS = 64
-# Reply slots a pool asks for when shared memory is on: a request in flight holds one until its
-# reply is copied out, and requests beyond this many in flight get their replies on the socket.
+# Reply slots a pool asks for when shared memory is on: a request in flight holds one, and so do
+# the arrays of its reply while any lives; a request sent while all are held gets its reply on
+# the socket.
 DEFAULT_SHARED_MEMORY_SLOTS = 4
 _LOCAL_HOSTS = ("127.", "localhost", "[::1]")
 # Batches whose packed blob is smaller than this take the socket even in a shared-memory pool:
@@ -49,7 +50,8 @@ def endpoint_is_local(endpoint: str) -> bool:
 
 class SharedSlots:
     """A pool's reply slots (MakeResponse.shared_memory), mapped read-only, and which of them
-    are free: a request that names a slot holds it until its reply has been copied out."""
+    are free: a request that names a slot holds it until its reply is read, and the reply's
+    arrays until the last of them is gone."""
 
     def __init__(self, wire: "pb.SharedMemory"):
         """Maps the object; raises OSError when this process cannot (another machine, another
