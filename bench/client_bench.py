@@ -377,15 +377,16 @@ def pinned_against_free(free_server, binary, seconds, rounds=PINNED_ROUNDS):
     use, A and B): one started with ``--cpus A`` (all of the server on A: its loop and I/O thread
     hand over on one core, and neither side's caches are the other's), and one with ``--cpus A
     --io-cpus B`` (the loop has A to itself; its I/O thread, which sends one reply while the loop
-    steps the next batch, shares B with this client). The median agent-steps/s of each over
-    ``rounds`` cells; None with one CPU."""
+    steps the next batch, shares B with this client); and the first of them again with the
+    replies in shared memory. The median agent-steps/s of each over ``rounds`` cells; None with
+    one CPU."""
     cpus = sorted(os.sched_getaffinity(0))
     if len(cpus) < 2:
         return None
     server_cpu, client_cpu = cpus[0], cpus[1]
     pinned = [LocalServer(bind="tcp://127.0.0.1:0", threads=1, binary=binary, cpus=[server_cpu],
                           io_cpus=io) for io in (None, [client_cpu])]
-    figures = {n: ([], [], []) for n in BATCH_SIZES}
+    figures = {n: ([], [], [], []) for n in BATCH_SIZES}
     try:
         for _ in range(rounds):
             for n in BATCH_SIZES:
@@ -394,6 +395,8 @@ def pinned_against_free(free_server, binary, seconds, rounds=PINNED_ROUNDS):
                 try:
                     for k, server in enumerate(pinned, 1):
                         figures[n][k].append(throughput(server.endpoint, n, seconds, True)[0])
+                    figures[n][3].append(throughput(pinned[0].endpoint, n, seconds, True,
+                                                    shared_memory=True)[0])
                 finally:
                     pin_this_process(before)
     finally:
@@ -585,9 +588,11 @@ def main():
             if pinning:
                 a, b, figures = pinning
                 print(f"\ntwo in flight, one server thread, free and pinned (every thread of this "
-                      f"client on CPU {b}; server --cpus {a}, or --cpus {a} --io-cpus {b}), "
-                      f"interleaved, median of {PINNED_ROUNDS} cells each:")
-                print(f"  {'envs/request':>12} {'free':>8} {'--cpus':>15} {'--io-cpus too':>15}")
+                      f"client on CPU {b}; server --cpus {a}, or --cpus {a} --io-cpus {b}), on the "
+                      f"socket, and --cpus {a} with shared memory, interleaved, median of "
+                      f"{PINNED_ROUNDS} cells each:")
+                print(f"  {'envs/request':>12} {'free':>8} {'--cpus':>15} {'--io-cpus too':>15} "
+                      f"{'--cpus, shm':>15}")
                 for n, (free, *pinned) in figures.items():
                     print(f"  {n:>12} {free / 1e6:7.2f}M" +
                           "".join(f" {p / 1e6:6.2f}M ({p / free:4.2f}x)" for p in pinned))

@@ -63,3 +63,14 @@ def test_shared_against_socket_measures_both_transports(server):
     with Connection(server.endpoint) as conn:
         stats = conn.call("stats", pb.StatsRequest())
     assert stats.pools == 0  # every cell closed its pool
+
+
+def test_pinned_against_free_measures_every_mode(server):
+    result = bench.pinned_against_free(server, str(bench.BUILD / "atcsim-server"), 0.1, rounds=1)
+    if result is None:  # one CPU: nothing to pin apart
+        return
+    server_cpu, client_cpu, figures = result
+    assert server_cpu != client_cpu
+    assert set(figures) == set(bench.BATCH_SIZES)
+    for cells in figures.values():
+        assert len(cells) == 4 and all(rate > 0 for rate in cells)  # free, --cpus, --io-cpus, shm
