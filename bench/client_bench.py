@@ -74,7 +74,8 @@ class StepRoundTrip:
     """Single-env SA steps against one server, timed one round trip at a time."""
 
     def __init__(self, endpoint, spin_us):
-        # A single env's batch takes the socket whatever the pool (SHARED_MEMORY_MIN_BYTES).
+        # Socket only: a single env's batch would take it anyway (SHARED_MEMORY_MIN_BYTES), and
+        # so the pool makes no slots it would never use.
         self.env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
                                      endpoint=endpoint, seed=1, spin_us=spin_us,
                                      shared_memory=False)

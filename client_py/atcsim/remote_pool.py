@@ -288,9 +288,9 @@ class RemotePool:
         "frames": tensors of 32 KiB or more in frames of their own; "inline": every tensor inside
         the message (single-frame replies, for clients that read no multipart messages).
 
-        ``shared_memory``: a packed pool's replies written by the server into reply slots that
-        this process maps, and copied out of them, instead of sent through the socket (a
-        server on this machine, run by this user). None (the default): on when the endpoint is
+        ``shared_memory``: a packed pool's large replies written by the server into reply slots
+        that this process maps, and viewed there, instead of sent through the socket (a server
+        on this machine, run by this user). None (the default): on when the endpoint is
         local (``endpoint_is_local``) and the mapping works, else the socket; True: required
         (an error if the server cannot make the slots or this process cannot map them);
         False: off. ``shared_memory_slots``: how many replies can be in flight in slots."""
