@@ -43,13 +43,34 @@ protobuf_python_pin() {
   echo "protobuf==4.${v#3.}"
 }
 
+# pip_install ARGS...: pip install into the venv, tried again when it fails. PyPI's Linux torch
+# wheel pulls about 3 GB of CUDA wheels, and one interrupted download once failed a CI run. Wheels
+# that completed are in pip's cache by then, so a retry downloads only what is missing.
+PIP_ATTEMPTS=3
+pip_install() {
+  local attempt
+  for ((attempt = 1; attempt <= PIP_ATTEMPTS; attempt++)); do
+    if "$VENV/bin/python" -m pip install -q "$@"; then
+      return 0
+    fi
+    if [ "$attempt" -lt "$PIP_ATTEMPTS" ]; then
+      log "pip install failed (attempt $attempt of $PIP_ATTEMPTS); trying again in 30 s"
+      sleep 30
+    fi
+  done
+  echo "pip install failed $PIP_ATTEMPTS times: $*" >&2
+  return 1
+}
+
 setup_python() {
   log "Python environment in $VENV"
   if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
   fi
-  "$VENV/bin/python" -m pip install -q --upgrade pip
-  "$VENV/bin/python" -m pip install -q -e "$ROOT/client_py[test,learn]" "$(protobuf_python_pin)"
+  pip_install --upgrade pip
+  # --resume-retries (pip 25.1 and later, hence after the upgrade): pip resumes a broken download
+  # itself before the whole install is tried again.
+  pip_install --resume-retries 20 -e "$ROOT/client_py[test,learn]" "$(protobuf_python_pin)"
 }
 
 # build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default),
