@@ -190,13 +190,17 @@ class CpuClock:
 
     GROUPS = ("server", "server io", "client", "client io")
 
-    def __init__(self, server_pid):
+    def __init__(self, server_pid, split=False):
+        """``split``: user and system time apart, as groups "<group> user" and "<group> sys"."""
         self.pids = {"server": server_pid, "client": os.getpid()}
         self.tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+        self.split = split
+        self.groups = (tuple(f"{g} {kind}" for g in self.GROUPS for kind in ("user", "sys"))
+                       if split else self.GROUPS)
         self.start = self.read()
 
     def read(self):
-        totals = dict.fromkeys(self.GROUPS, 0.0)
+        totals = dict.fromkeys(self.groups, 0.0)
         for side, pid in self.pids.items():
             for tid in os.listdir(f"/proc/{pid}/task"):
                 try:
@@ -206,19 +210,25 @@ class CpuClock:
                         fields = f.read().rsplit(")", 1)[1].split()
                 except OSError:  # a thread that ended meanwhile
                     continue
-                totals[side + " io" if io else side] += (int(fields[11]) + int(fields[12]))
+                group = side + " io" if io else side
+                user, system = int(fields[11]), int(fields[12])  # utime, stime (ticks)
+                if self.split:
+                    totals[group + " user"] += user
+                    totals[group + " sys"] += system
+                else:
+                    totals[group] += user + system
         return {k: v * self.tick_s for k, v in totals.items()}
 
     def per_request_us(self, requests):
         """Microseconds of CPU per request and group since construction."""
         end = self.read()
-        return {k: (end[k] - self.start[k]) / requests * 1e6 for k in self.GROUPS}
+        return {k: (end[k] - self.start[k]) / requests * 1e6 for k in self.groups}
 
     @staticmethod
-    def create(server_pid):
+    def create(server_pid, split=False):
         """A clock, or None where /proc cannot be read."""
         try:
-            return CpuClock(server_pid)
+            return CpuClock(server_pid, split)
         except OSError:
             return None
 
@@ -315,12 +325,14 @@ def interleaved(runners, iterations, block=250):
     return samples
 
 
-def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None, shared_memory=False):
+def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None, shared_memory=False,
+               cpu_split=False):
     """Agent-steps per second with ``num_envs`` envs per request: one request at a time, or
     (pipelined) two in flight over a pool of twice as many envs, the second half stepping while
     the learner takes in the first (what step_async/step_wait are for); with the server's own
     microseconds per request, the share of the time it was busy, and (given the server's pid)
-    the CPU microseconds per request of each side (CpuClock; None without /proc)."""
+    the CPU microseconds per request of each side (CpuClock, user and system time apart with
+    ``cpu_split``; None without /proc)."""
     pool_envs = 2 * num_envs if pipelined else num_envs
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, pool_envs,
                             endpoint=endpoint, seed=2, shared_memory=shared_memory)
@@ -331,7 +343,7 @@ def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None, shared_m
     first, second = list(range(half)), list(range(half, pool_envs))
     agent_steps, k = 0, 0
     clock = ServerClock(endpoint)
-    cpu = CpuClock.create(server_pid) if server_pid else None
+    cpu = CpuClock.create(server_pid, cpu_split) if server_pid else None
     t0 = time.perf_counter()
     if pipelined:
         pending = env.step_async(actions[0][:half], first)
@@ -430,12 +442,12 @@ def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS):
     return {key: tuple(summary(*t) for t in transports) for key, transports in cells.items()}
 
 
-def core_speed(seconds):
+def core_speed(seconds, batch_sizes=BATCH_SIZES):
     """The in-process figures of atcsim-bench-core in this run: the env's agent-steps per second
     (SA M=20 N=4, one thread) and the pool's microseconds per batched step by batch size."""
     out = subprocess.run([str(BUILD / "atcsim-bench-core"), "--envs", "SA", "--aircraft", "20",
                           "--neighbours", "4", "--seconds", str(seconds),
-                          "--pool-envs", ",".join(str(n) for n in BATCH_SIZES)],
+                          "--pool-envs", ",".join(str(n) for n in batch_sizes)],
                          capture_output=True, text=True, check=True).stdout
     lines = out.splitlines()
     line = [l for l in lines if l.startswith("SA ")][0]

@@ -3,6 +3,10 @@ what it claims to measure (no timing is checked)."""
 
 import importlib.util
 import math
+import os
+import re
+import subprocess
+import sys
 
 from atcsim._proto import pb
 from atcsim.connection import Connection
@@ -74,3 +78,49 @@ def test_pinned_against_free_measures_every_mode(server):
     assert set(figures) == set(bench.BATCH_SIZES)
     for cells in figures.values():
         assert len(cells) == 4 and all(rate > 0 for rate in cells)  # free, --cpus, --io-cpus, shm
+
+
+def load_cpu_split():
+    sys.modules.setdefault("client_bench", bench)  # what cpu_split imports by name
+    spec = importlib.util.spec_from_file_location("cpu_split", REPO / "bench" / "cpu_split.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_cpu_clock_split_puts_a_busy_loop_in_user_time(server):
+    clock = bench.CpuClock.create(server.process.pid, split=True)
+    if clock is None:  # no /proc
+        return
+    assert clock.groups == tuple(f"{g} {kind}" for g in bench.CpuClock.GROUPS
+                                 for kind in ("user", "sys"))
+    # Arithmetic with a rare look at the clock: the loop makes next to no system calls.
+    start = os.times().user
+    while os.times().user - start < 0.3:
+        sum(i * i for i in range(100_000))
+    us = clock.per_request_us(1)
+    # This process's user time was 0.3 s and more, nearly all of it this thread's (tick: 10 ms).
+    assert us["client user"] >= 0.25e6
+    assert us["client sys"] < us["client user"]
+    assert all(v >= 0 for v in us.values())
+
+
+def test_cpu_split_measures_both_transports_and_closes_its_pools(server):
+    figures = load_cpu_split().measure(server, 2, 0.2, 1)
+    assert list(figures) == ["socket", "shared memory"]
+    for rate, cpu in figures.values():
+        assert rate > 0
+        assert cpu is None or set(cpu) == {f"{g} {kind}" for g in bench.CpuClock.GROUPS
+                                           for kind in ("user", "sys")}
+    with Connection(server.endpoint) as conn:
+        stats = conn.call("stats", pb.StatsRequest())
+    assert stats.pools == 0
+
+
+def test_cpu_split_prints_its_table():
+    out = subprocess.run([sys.executable, str(REPO / "bench" / "cpu_split.py"), "--envs", "2",
+                          "--seconds", "0.2", "--rounds", "1"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "CPU per request, 2 envs per request" in out
+    assert "the pool's in-process step of 2 envs" in out
+    assert re.search(r"agent-steps/s +\d+\.\d+M +\d+\.\d+M", out)  # both transports
