@@ -5,10 +5,12 @@
 // only ever slow a run down, so the best run is the least disturbed one.
 // Then the pool's batched step (SA, M = 20, N = 4, autoresets and the batch's output arrays
 // included) for a few batch sizes: what the server's step costs before any protocol, beside the
-// client bench's CPU time per request.
+// client bench's CPU time per request. With --cold-kb K the pool rows add the same step with K KB
+// of other memory touched before each call (outside the timing): a server's step runs after the
+// client, the I/O threads and the kernel have had the cores, and so with its caches cold.
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
-//                          [--pool-envs 1,16,64,256 | none]
+//                          [--pool-envs 1,16,64,256 | none] [--cold-kb 0]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -111,8 +113,10 @@ double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budg
 
 // Agent-steps per second of one pool of `num_envs` SA envs (M = 20, N = 4) stepped on one
 // thread, every env stepping (and autoresetting) in every call; *us_per_step gets the
-// microseconds per call.
-double PoolAgentStepsPerSecond(int num_envs, double budget_s, double* us_per_step) {
+// microseconds per call. With cold_bytes > 0 that much other memory is written before each call,
+// untimed, so that the call finds the pool's data out of the caches.
+double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
+                               double* us_per_step) {
   EnvConfig c;
   MakeEnvConfig("SA", &c);
   c.scenario.num_aircraft = 20;
@@ -130,20 +134,24 @@ double PoolAgentStepsPerSecond(int num_envs, double budget_s, double* us_per_ste
   const size_t per_step = static_cast<size_t>(num_envs) * 20 * pool->spec().action_dim;
   std::vector<float> actions(per_step * 8);
   for (float& a : actions) a = static_cast<float>(rng.Uniform(-1, 1));
+  std::vector<unsigned char> other(cold_bytes);
   long long agent_steps = 0, k = 0;
   const auto t0 = Clock::now();
-  double elapsed = 0;
-  while (elapsed < budget_s) {
+  double stepping = 0;  // the Step calls' own time
+  while (Seconds(t0, Clock::now()) < budget_s) {
+    // One write per cache line (64 bytes), each depending on the last, so none is elided.
+    for (size_t i = 0; i < other.size(); i += 64) other[i] = static_cast<unsigned char>(i + k);
+    const auto call = Clock::now();
     s = pool->Step({}, actions.data() + (k++ % 8) * per_step, per_step, &threads, &out);
+    stepping += Seconds(call, Clock::now());
     if (!s.ok()) {
       std::fprintf(stderr, "%s\n", s.ToString().c_str());
       return 0;
     }
     for (uint8_t a : out.active) agent_steps += a;
-    elapsed = Seconds(t0, Clock::now());
   }
-  *us_per_step = elapsed / k * 1e6;
-  return agent_steps / elapsed;
+  *us_per_step = stepping / k * 1e6;
+  return agent_steps / stepping;
 }
 
 std::vector<std::string> SplitList(const std::string& text) {
@@ -161,6 +169,7 @@ int Main(int argc, char** argv) {
   std::vector<int> counts = {10, 15, 20, 100, 1000};
   std::vector<int> neighbours = {2, 4, 8, 12};
   std::vector<int> pool_envs = {1, 16, 64, 256};
+  long cold_kb = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--seconds")) {
       budget = std::atof(argv[i + 1]);
@@ -178,6 +187,8 @@ int Main(int argc, char** argv) {
         for (const std::string& v : SplitList(argv[i + 1]))
           pool_envs.push_back(std::atoi(v.c_str()));
       }
+    } else if (!std::strcmp(argv[i], "--cold-kb")) {
+      cold_kb = std::max(0L, std::atol(argv[i + 1]));
     } else if (!std::strcmp(argv[i], "--aircraft")) {
       counts.clear();
       for (const std::string& v : SplitList(argv[i + 1])) counts.push_back(std::atoi(v.c_str()));
@@ -220,16 +231,28 @@ int Main(int argc, char** argv) {
   }
   if (!pool_envs.empty()) {
     std::printf("\npool step, SA M=20 N=4, one thread (autoresets and batch outputs included):\n");
-    std::printf("  %6s %20s %12s\n", "envs", "agent-steps/s (M)", "us per step");
+    std::printf("  %6s %20s %12s", "envs", "agent-steps/s (M)", "us per step");
+    if (cold_kb > 0) std::printf("   us per step, %ld KB touched before each", cold_kb);
+    std::printf("\n");
     for (int n : pool_envs) {
-      double rate = 0, us = 0;
+      // Best of the repeats for each column; the cold cells alternate with the warm ones, so
+      // that the machine's drift reaches both alike.
+      double rate = 0, us = 0, cold_rate = 0, cold_us = 0;
       for (int r = 0; r < repeats; ++r) {
         double us_run = 0;
-        const double rate_run = PoolAgentStepsPerSecond(n, budget, &us_run);
+        const double rate_run = PoolAgentStepsPerSecond(n, budget, 0, &us_run);
         if (rate_run > rate) rate = rate_run, us = us_run;
+        if (cold_kb > 0) {
+          const double cold_run =
+              PoolAgentStepsPerSecond(n, budget, static_cast<size_t>(cold_kb) * 1024, &us_run);
+          if (cold_run > cold_rate) cold_rate = cold_run, cold_us = us_run;
+          failed |= cold_run <= 0;
+        }
       }
       failed |= rate <= 0;
-      std::printf("  %6d %20.2f %12.1f\n", n, rate / 1e6, us);
+      std::printf("  %6d %20.2f %12.1f", n, rate / 1e6, us);
+      if (cold_kb > 0) std::printf("   %12.1f (%4.2fx)", cold_us, cold_us / us);
+      std::printf("\n");
       std::fflush(stdout);
     }
   }

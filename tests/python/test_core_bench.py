@@ -1,0 +1,40 @@
+"""atcsim-bench-core's pool rows, as the client bench and cpu_split read them (no timing is
+checked)."""
+
+import re
+import subprocess
+
+from conftest import BUILD
+
+POOL_ARGS = ["--envs", "SA", "--aircraft", "20", "--neighbours", "4", "--seconds", "0.05",
+             "--repeats", "1", "--pool-envs", "1,2"]
+
+
+def pool_rows(out):
+    lines = out.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("pool step"))
+    return lines[header + 1], [line.split() for line in lines[header + 2:] if line.strip()]
+
+
+def run(*extra):
+    return subprocess.run([str(BUILD / "atcsim-bench-core"), *POOL_ARGS, *extra],
+                          capture_output=True, text=True, check=True, timeout=120).stdout
+
+
+def test_pool_rows_have_envs_rate_and_microseconds():
+    columns, rows = pool_rows(run())
+    assert "cold" not in columns and "touched" not in columns
+    assert [row[0] for row in rows] == ["1", "2"]
+    assert all(len(row) == 3 and float(row[1]) > 0 and float(row[2]) > 0 for row in rows)
+
+
+def test_cold_kb_adds_the_cold_step_and_its_ratio_to_the_warm_one():
+    columns, rows = pool_rows(run("--cold-kb", "256"))
+    assert "256 KB touched before each" in columns
+    for row in rows:
+        assert len(row) == 5
+        warm, cold = float(row[2]), float(row[3])
+        ratio = float(re.fullmatch(r"\(([\d.]+)x\)", row[4]).group(1))
+        # The microseconds are printed to one decimal (a few per cent of a 3 us step), the
+        # ratio of the unrounded ones to two.
+        assert abs(ratio - cold / warm) <= 0.005 + 0.05 * cold / warm
