@@ -139,8 +139,10 @@ double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
   const auto t0 = Clock::now();
   double stepping = 0;  // the Step calls' own time
   while (Seconds(t0, Clock::now()) < budget_s) {
-    // One write per cache line (64 bytes), each depending on the last, so none is elided.
+    // One write per cache line (64 bytes), of a value that changes with every call; the empty
+    // asm tells the compiler the memory is read, so that the writes are not dropped as dead.
     for (size_t i = 0; i < other.size(); i += 64) other[i] = static_cast<unsigned char>(i + k);
+    asm volatile("" : : "r"(other.data()) : "memory");
     const auto call = Clock::now();
     s = pool->Step({}, actions.data() + (k++ % 8) * per_step, per_step, &threads, &out);
     stepping += Seconds(call, Clock::now());
