@@ -4,7 +4,11 @@ checked)."""
 import re
 import subprocess
 
-from conftest import BUILD
+from conftest import REPO
+
+# Where bench/client_bench.py and bench/cpu_split.py run it from: the plain build. The sanitized
+# builds of scripts/sanitize.sh leave the benches out, so ATCSIM_BUILD_DIR does not apply here.
+BENCH_CORE = REPO / "build" / "atcsim-bench-core"
 
 POOL_ARGS = ["--envs", "SA", "--aircraft", "20", "--neighbours", "4", "--seconds", "0.05",
              "--repeats", "1", "--pool-envs", "1,2"]
@@ -17,7 +21,7 @@ def pool_rows(out):
 
 
 def run(*extra):
-    return subprocess.run([str(BUILD / "atcsim-bench-core"), *POOL_ARGS, *extra],
+    return subprocess.run([str(BENCH_CORE), *POOL_ARGS, *extra],
                           capture_output=True, text=True, check=True, timeout=120).stdout
 
 
