@@ -419,23 +419,26 @@ def pinned_against_free(free_server, binary, seconds, rounds=PINNED_ROUNDS):
                                     for n, cells in figures.items()}
 
 
-def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS):
+def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS, batch_sizes=BATCH_SIZES,
+                          cpu_split=False):
     """Two in flight, for each batch size and server, alternately with replies on the socket
     and in shared memory: for each transport the median agent-steps/s over ``rounds`` cells
-    and the mean CPU per request of each group of threads (None without /proc)."""
-    cells = {(n, t): (([], []), ([], [])) for n in BATCH_SIZES for t in servers}
+    and the mean CPU per request of each group of threads (CpuClock's groups, user and system
+    apart with ``cpu_split``; None without /proc)."""
+    cells = {(n, t): (([], []), ([], [])) for n in batch_sizes for t in servers}
     for _ in range(rounds):
         for (n, threads), transports in cells.items():
             server = servers[threads]
             for (rates, cpus), shared in zip(transports, (False, True)):
                 rate, _, _, cpu_us, _ = throughput(server.endpoint, n, seconds, True,
-                                                   server.process.pid, shared_memory=shared)
+                                                   server.process.pid, shared_memory=shared,
+                                                   cpu_split=cpu_split)
                 rates.append(rate)
                 if cpu_us:
                     cpus.append(cpu_us)
 
     def summary(rates, cpus):
-        mean_cpu = ({g: float(np.mean([c[g] for c in cpus])) for g in CpuClock.GROUPS}
+        mean_cpu = ({g: float(np.mean([c[g] for c in cpus])) for g in cpus[0]}
                     if cpus else None)
         return float(np.median(rates)), mean_cpu
 

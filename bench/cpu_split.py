@@ -15,29 +15,17 @@ Usage: .venv/bin/python bench/cpu_split.py [--envs 64] [--seconds 2] [--rounds 3
 import argparse
 import os
 
-import numpy as np
-
 from atcsim import LocalServer
-from client_bench import BUILD, CpuClock, core_speed, pin_this_process, throughput
+from client_bench import BUILD, CpuClock, core_speed, pin_this_process, shared_against_socket
 
-TRANSPORTS = (("socket", False), ("shared memory", True))
+TRANSPORTS = ("socket", "shared memory")  # in the order shared_against_socket measures them
 
 
 def measure(server, envs, seconds, rounds):
     """For each transport: the median agent-steps/s over ``rounds`` cells and the mean
     microseconds of CPU per request of each group, user and system apart (None without /proc)."""
-    cells = {label: ([], []) for label, _ in TRANSPORTS}
-    for _ in range(rounds):
-        for label, shared in TRANSPORTS:
-            rate, _, _, cpu_us, _ = throughput(server.endpoint, envs, seconds, True,
-                                               server.process.pid, shared_memory=shared,
-                                               cpu_split=True)
-            cells[label][0].append(rate)
-            if cpu_us:
-                cells[label][1].append(cpu_us)
-    return {label: (float(np.median(rates)),
-                    {g: float(np.mean([c[g] for c in cpus])) for g in cpus[0]} if cpus else None)
-            for label, (rates, cpus) in cells.items()}
+    cells = shared_against_socket({"server": server}, seconds, rounds, (envs,), cpu_split=True)
+    return dict(zip(TRANSPORTS, cells[(envs, "server")]))
 
 
 def main():
@@ -67,14 +55,14 @@ def main():
     print(f"CPU per request, {args.envs} envs per request, two in flight, tcp loopback, server "
           f"--threads {args.threads}, {where}, mean of {args.rounds} cells per transport, "
           f"interleaved (us; utime and stime from /proc):")
-    print(f"  {'thread':<10}" + "".join(f"{label:>22}" for label, _ in TRANSPORTS))
+    print(f"  {'thread':<10}" + "".join(f"{label:>22}" for label in TRANSPORTS))
     print(f"  {'':<10}" + f"{'user':>13}{'sys':>9}" * len(TRANSPORTS))
     if any(cpu is None for _, cpu in figures.values()):
         print("  (no /proc here: no CPU figures)")
     else:
         for group in CpuClock.GROUPS + ("total",):
             row = f"  {group:<10}"
-            for label, _ in TRANSPORTS:
+            for label in TRANSPORTS:
                 cpu = figures[label][1]
                 pick = CpuClock.GROUPS if group == "total" else (group,)
                 user = sum(cpu[f"{g} user"] for g in pick)
@@ -82,14 +70,14 @@ def main():
                 row += f"{user:13.1f}{system:9.1f}"
             print(row)
     print(f"  {'agent-steps/s':<10}" +
-          "".join(f"{figures[label][0] / 1e6:21.2f}M" for label, _ in TRANSPORTS))
+          "".join(f"{figures[label][0] / 1e6:21.2f}M" for label in TRANSPORTS))
     step = pool_us[args.envs]
     print(f"  the pool's in-process step of {args.envs} envs on one thread "
           f"(atcsim-bench-core --pool-envs {args.envs}): {step:.1f} us")
     if all(cpu is not None for _, cpu in figures.values()):
         print("  the server loop's user time less that step: " + ", ".join(
             f"{figures[label][1]['server user'] - step:.1f} us ({label})"
-            for label, _ in TRANSPORTS))
+            for label in TRANSPORTS))
 
 
 if __name__ == "__main__":
