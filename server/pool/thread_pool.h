@@ -1,9 +1,11 @@
-// A fixed set of worker threads for data-parallel loops. ParallelFor splits [0, n) into
-// contiguous chunks; the calling thread works on one of them, so a pool of 1 spawns no thread.
+// A fixed set of worker threads for data-parallel loops. ParallelFor splits [0, n) into one
+// contiguous share per thread, the calling thread's included, so a pool of 1 spawns no thread.
 #ifndef ATCSIM_SERVER_POOL_THREAD_POOL_H_
 #define ATCSIM_SERVER_POOL_THREAD_POOL_H_
 
+#include <atomic>
 #include <condition_variable>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <type_traits>
@@ -32,6 +34,12 @@ class ChunkFn {
 };
 
 // Runs chunks of index ranges on its threads. Not re-entrant: one ParallelFor at a time.
+//
+// Each thread owns a contiguous share of the range, so a batch's envs keep to the same core from
+// call to call while every thread is on time. It claims its share a few indices at a time and,
+// once it is done, steals what another thread has not claimed yet: a worker that wakes late (its
+// core busy with the client, on a small machine) no longer holds the caller up for its whole
+// share.
 class ThreadPool {
  public:
   // Starts num_threads - 1 workers (the caller is the last one); num_threads >= 1.
@@ -44,19 +52,33 @@ class ThreadPool {
   // Threads that take part in a ParallelFor, the caller included.
   int num_threads() const { return static_cast<int>(workers_.size()) + 1; }
 
-  // Calls fn(begin, end) on disjoint chunks covering [0, n) and returns when all are done.
-  // Ranges smaller than min_chunk per thread run on fewer threads.
+  // Calls fn(begin, end) on disjoint chunks covering [0, n) and returns when all are done; which
+  // thread runs a chunk varies from call to call. Ranges smaller than min_chunk per thread run
+  // on fewer threads, and no chunk is smaller than min_chunk unless it ends a share.
   void ParallelFor(int n, int min_chunk, ChunkFn fn);
 
  private:
+  // One thread's share: [next, end) is still unclaimed. A cache line each, so claims on one
+  // share do not slow the other thread's.
+  struct alignas(64) Share {
+    std::atomic<int> next{0};
+    int end = 0;
+  };
+
   void WorkerLoop(int worker);
+  // Claims and runs chunks of `shares` shares, starting with share `own`, until none is left.
+  void RunChunks(const ChunkFn& fn, int own, int shares, int chunk);
 
   std::vector<std::thread> workers_;
+  std::unique_ptr<Share[]> shares_;
   std::mutex mutex_;
   std::condition_variable start_, done_;
+  // The job being run, its share count and chunk size; guarded by mutex_, and job_ is null
+  // between jobs so that a worker waking late joins nothing.
   const ChunkFn* job_ = nullptr;
-  std::vector<std::pair<int, int>> chunks_;  // chunk w + 1 belongs to worker w
-  int pending_ = 0;
+  int job_shares_ = 0;
+  int job_chunk_ = 0;
+  std::atomic<int> running_{0};  // workers inside the current job
   long generation_ = 0;
   bool stop_ = false;
 };
