@@ -42,15 +42,19 @@ uint64_t Rollout(Pool* pool, ThreadPool* threads, int steps) {
 }
 
 TEST_CASE("Results are identical whatever the thread count") {
-  uint64_t reference = 0;
-  for (int threads : {1, 2, 4}) {
-    ThreadPool tp(threads);
-    std::unique_ptr<Pool> pool;
-    REQUIRE(Pool::Create(Config("SA", 10), 16, {}, 42, false, &pool).ok());
-    // 400 steps: every env finishes at least one episode and autoresets.
-    const uint64_t h = Rollout(pool.get(), &tp, 400);
-    if (threads == 1) reference = h;
-    CHECK(h == reference);
+  // 64 envs give each of two threads four chunks, so which thread steps an env varies between
+  // calls as the threads steal from each other.
+  for (int envs : {16, 64}) {
+    uint64_t reference = 0;
+    for (int threads : {1, 2, 4}) {
+      ThreadPool tp(threads);
+      std::unique_ptr<Pool> pool;
+      REQUIRE(Pool::Create(Config("SA", 10), envs, {}, 42, false, &pool).ok());
+      // 400 steps: every env finishes at least one episode and autoresets.
+      const uint64_t h = Rollout(pool.get(), &tp, 400);
+      if (threads == 1) reference = h;
+      CHECK(h == reference);
+    }
   }
 }
 

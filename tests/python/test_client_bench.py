@@ -124,3 +124,28 @@ def test_cpu_split_prints_its_table():
     assert "CPU per request, 2 envs per request" in out
     assert "the pool's in-process step of 2 envs" in out
     assert re.search(r"agent-steps/s +\d+\.\d+M +\d+\.\d+M", out)  # both transports
+
+
+def test_server_ab_prints_both_builds_and_the_comparison(tmp_path):
+    binary = REPO / "build" / "atcsim-server"
+    out = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), str(binary),
+                          str(binary), "--envs", "2", "--threads", "1,2", "--rounds", "2",
+                          "--seconds", "0.2"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "2 envs per request, two in flight, replies in shared memory, 2 rounds" in out
+    for build in ("baseline", "candidate"):
+        for threads in (1, 2):
+            assert re.search(rf"{build} +--threads {threads} +median +\d+\.\d+ +cells "
+                             rf"\d+\.\d+ \d+\.\d+\n", out)
+    for threads in (1, 2):
+        assert re.search(rf"--threads {threads}: candidate / baseline \d+\.\d+x \(medians\); "
+                         rf"faster in [0-2] of 2 rounds", out)
+
+
+def test_server_ab_names_a_missing_binary(tmp_path):
+    missing = tmp_path / "no-such-server"
+    run = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), str(missing),
+                          str(REPO / "build" / "atcsim-server")],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert f"{missing}: no such file" in run.stderr

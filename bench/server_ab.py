@@ -1,0 +1,84 @@
+"""Two builds of atcsim-server side by side: batched throughput to Python from each, interleaved.
+
+On a shared VM the speed drifts by 20% and more between minutes, so two builds timed one after
+the other compare the minutes rather than the builds. This starts one server per build and thread
+count and cycles through all of them in every round, one short cell each, so a drift reaches
+every server alike; each cell keeps two requests of --envs envs in flight (as client_bench.py's
+throughput rows do). It prints the median of each over the rounds, every cell, and in how many
+rounds the second build beat the first with the same thread count.
+
+Usage: .venv/bin/python bench/server_ab.py BASELINE_BINARY CANDIDATE_BINARY [--envs 64]
+                                           [--threads 1,2] [--rounds 6] [--seconds 1] [--socket]
+Keep a baseline with `cp build/atcsim-server /tmp/atcsim-server-before` before rebuilding.
+"""
+
+import argparse
+import pathlib
+
+import numpy as np
+
+from atcsim import LocalServer
+from client_bench import throughput
+
+
+def compare(binaries, envs, threads, rounds, seconds, shared_memory):
+    """Agent-steps/s of every (binary index, thread count), one cell each per round, in the
+    same order every round after a short warm-up cell each."""
+    servers = {(b, t): LocalServer(bind="tcp://127.0.0.1:0", threads=t, binary=str(path))
+               for b, path in enumerate(binaries) for t in threads}
+    cells = {key: [] for key in servers}
+    try:
+        for server in servers.values():
+            throughput(server.endpoint, envs, min(0.3, seconds), True, shared_memory=shared_memory)
+        for _ in range(rounds):
+            for key, server in servers.items():
+                cells[key].append(throughput(server.endpoint, envs, seconds, True,
+                                             shared_memory=shared_memory)[0])
+    finally:
+        for server in servers.values():
+            server.stop()
+    return cells
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("baseline", type=pathlib.Path, help="the atcsim-server to compare against")
+    parser.add_argument("candidate", type=pathlib.Path, help="the atcsim-server under test")
+    parser.add_argument("--envs", type=int, default=64, help="envs per request")
+    parser.add_argument("--threads", default="1,2", help="server worker threads, comma-separated")
+    parser.add_argument("--rounds", type=int, default=6, help="cells per server")
+    parser.add_argument("--seconds", type=float, default=1.0, help="per cell")
+    parser.add_argument("--socket", action="store_true",
+                        help="replies on the socket (default: in shared memory)")
+    args = parser.parse_args()
+    for path in (args.baseline, args.candidate):
+        if not path.is_file():
+            parser.error(f"{path}: no such file")
+    try:
+        threads = [int(t) for t in args.threads.split(",")]
+    except ValueError:
+        parser.error(f"--threads={args.threads}: must be comma-separated integers")
+    if not threads or min(threads) < 1:
+        parser.error(f"--threads={args.threads}: each must be at least 1")
+    if args.envs < 1 or args.rounds < 1 or args.seconds <= 0:
+        parser.error("--envs and --rounds must be at least 1 and --seconds above 0")
+
+    cells = compare((args.baseline, args.candidate), args.envs, threads, args.rounds,
+                    args.seconds, not args.socket)
+    transport = "tcp loopback" if args.socket else "replies in shared memory"
+    print(f"{args.envs} envs per request, two in flight, {transport}, {args.rounds} rounds of "
+          f"{args.seconds:g} s cells, every server once per round (agent-steps/s, millions):")
+    names = ("baseline", "candidate")
+    for (b, t), rates in cells.items():
+        print(f"  {names[b]:<9} --threads {t}  median {np.median(rates) / 1e6:6.2f}   cells "
+              + " ".join(f"{r / 1e6:.2f}" for r in rates))
+    for t in threads:
+        wins = sum(c > b for b, c in zip(cells[(0, t)], cells[(1, t)]))
+        ratio = np.median(cells[(1, t)]) / np.median(cells[(0, t)])
+        print(f"  --threads {t}: candidate / baseline {ratio:.2f}x (medians); faster in {wins} of "
+              f"{args.rounds} rounds")
+
+
+if __name__ == "__main__":
+    main()
