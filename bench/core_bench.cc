@@ -5,12 +5,15 @@
 // only ever slow a run down, so the best run is the least disturbed one.
 // Then the pool's batched step (SA, M = 20, N = 4, autoresets and the batch's output arrays
 // included) for a few batch sizes: what the server's step costs before any protocol, beside the
-// client bench's CPU time per request. With --cold-kb K the pool rows add the same step with K KB
+// client bench's CPU time per request, and the heap a pool's env takes (malloc's count). With
+// --cold-kb K the pool rows add the same step with K KB
 // of other memory touched before each call (outside the timing): a server's step runs after the
 // client, the I/O threads and the kernel have had the cores, and so with its caches cold.
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
 //                          [--pool-envs 1,16,64,256 | none] [--cold-kb 0]
+#include <malloc.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -156,6 +159,38 @@ double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
   return agent_steps / stepping;
 }
 
+// Heap bytes per env of a pool of `num_envs` SA envs (M = 20, N = 4), by malloc's count of the
+// bytes in use: once created, and after a reset and five steps (the envs' simulators, and the
+// batch's output arrays, which the server keeps per pool). False where it cannot be counted.
+bool PoolHeapPerEnv(int num_envs, double* created_bytes, double* stepped_bytes) {
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
+  EnvConfig c;
+  MakeEnvConfig("SA", &c);
+  c.scenario.num_aircraft = 20;
+  c.num_neighbours = 4;
+  ThreadPool threads(1);
+  BatchResult out;
+  std::vector<float> actions(static_cast<size_t>(num_envs) * 20 * 2, 0.0f);
+  const size_t before = mallinfo2().uordblks;
+  std::unique_ptr<Pool> pool;
+  if (!Pool::Create(c, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool).ok()) {
+    return false;
+  }
+  const size_t created = mallinfo2().uordblks;
+  if (!pool->Reset({}, ResetSpec{}, &threads, &out).ok()) return false;
+  for (int k = 0; k < 5; ++k) {
+    if (!pool->Step({}, actions.data(), actions.size(), &threads, &out).ok()) return false;
+  }
+  const size_t stepped = mallinfo2().uordblks;
+  *created_bytes = static_cast<double>(created - before) / num_envs;
+  *stepped_bytes = static_cast<double>(stepped - before) / num_envs;
+  return true;
+#else
+  (void)num_envs, (void)created_bytes, (void)stepped_bytes;
+  return false;
+#endif
+}
+
 std::vector<std::string> SplitList(const std::string& text) {
   std::vector<std::string> out;
   std::stringstream ss(text);
@@ -232,6 +267,13 @@ int Main(int argc, char** argv) {
     }
   }
   if (!pool_envs.empty()) {
+    double created = 0, stepped = 0;
+    if (PoolHeapPerEnv(128, &created, &stepped)) {
+      std::printf(
+          "\nheap per env, SA M=20 N=4, a pool of 128 (malloc's count): %.1f KB once created, "
+          "%.1f KB after a reset and 5 steps (the batch outputs included)\n",
+          created / 1024, stepped / 1024);
+    }
     std::printf("\npool step, SA M=20 N=4, one thread (autoresets and batch outputs included):\n");
     std::printf("  %6s %20s %12s", "envs", "agent-steps/s (M)", "us per step");
     if (cold_kb > 0) std::printf("   us per step, %ld KB touched before each", cold_kb);

@@ -3,14 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <utility>
 
 #include "server/env/priority_filter.h"
 
 namespace atcsim {
 
-Env::Env(const EnvConfig& config)
+Env::Env(const EnvConfig& config, std::shared_ptr<const EnvSpec> spec)
     : config_(config),
-      spec_(MakeEnvSpec(config)),
+      spec_(std::move(spec)),
       sim_(config.sim),
       observer_(config),
       was_present_(config.scenario.num_aircraft, 0),
@@ -18,7 +19,16 @@ Env::Env(const EnvConfig& config)
 
 Status Env::Create(const EnvConfig& config, std::unique_ptr<Env>* out) {
   ATCSIM_RETURN_IF_ERROR(ValidateEnvConfig(config));
-  out->reset(new Env(config));
+  out->reset(new Env(config, std::make_shared<const EnvSpec>(MakeEnvSpec(config))));
+  return Status::Ok();
+}
+
+Status Env::CreateMany(const EnvConfig& config, int count, std::vector<std::unique_ptr<Env>>* out) {
+  ATCSIM_RETURN_IF_ERROR(ValidateEnvConfig(config));
+  const auto spec = std::make_shared<const EnvSpec>(MakeEnvSpec(config));
+  std::vector<std::unique_ptr<Env>> envs(std::max(0, count));
+  for (std::unique_ptr<Env>& env : envs) env.reset(new Env(config, spec));
+  *out = std::move(envs);
   return Status::Ok();
 }
 
@@ -29,9 +39,9 @@ Status Env::Reset(uint64_t seed, const StepBuffers& out) {
 }
 
 Status Env::ResetToScenario(const Scenario& scenario, const StepBuffers& out) {
-  if (static_cast<int>(scenario.aircraft.size()) != spec_.num_agents) {
+  if (static_cast<int>(scenario.aircraft.size()) != spec_->num_agents) {
     return InvalidField("scenario.aircraft.size", scenario.aircraft.size(),
-                        "must equal the env's num_aircraft " + std::to_string(spec_.num_agents));
+                        "must equal the env's num_aircraft " + std::to_string(spec_->num_agents));
   }
   ATCSIM_RETURN_IF_ERROR(sim_.Reset(scenario));
   scenario_ = scenario;
@@ -39,29 +49,29 @@ Status Env::ResetToScenario(const Scenario& scenario, const StepBuffers& out) {
   episode_over_ = false;
   metrics_ = EpisodeMetrics{};
   metrics_.seed = scenario.seed;
-  metrics_.num_aircraft = spec_.num_agents;
-  metrics_.actions_per_aircraft.assign(spec_.num_agents, 0);
+  metrics_.num_aircraft = spec_->num_agents;
+  metrics_.actions_per_aircraft.assign(spec_->num_agents, 0);
   last_executed_.clear();
   last_terms_ = RewardTerms{};
   std::fill(was_present_.begin(), was_present_.end(), 1);
   observer_.ForgetNeighbours();
   drift_.Update(sim_);
   observer_.Build(sim_, drift_, was_present_.data(), out.obs);
-  std::fill(out.reward, out.reward + spec_.num_agents, 0.0f);
-  std::fill(out.terminated, out.terminated + spec_.num_agents, 0);
-  std::fill(out.truncated, out.truncated + spec_.num_agents, 0);
-  std::fill(out.active, out.active + spec_.num_agents, 1);
+  std::fill(out.reward, out.reward + spec_->num_agents, 0.0f);
+  std::fill(out.terminated, out.terminated + spec_->num_agents, 0);
+  std::fill(out.truncated, out.truncated + spec_->num_agents, 0);
+  std::fill(out.active, out.active + spec_->num_agents, 1);
   return Status::Ok();
 }
 
 Status Env::ValidateActions(const float* actions) const {
-  const int n = spec_.num_agents * spec_.action_dim;
+  const int n = spec_->num_agents * spec_->action_dim;
   for (int k = 0; k < n; ++k) {
     const float v = actions[k];
-    if (!std::isfinite(v) || v < spec_.action_low || v > spec_.action_high) {
-      const int agent = k / spec_.action_dim;
+    if (!std::isfinite(v) || v < spec_->action_low || v > spec_->action_high) {
+      const int agent = k / spec_->action_dim;
       return InvalidField(
-          "actions[" + std::to_string(agent) + "]." + spec_.action_names[k % spec_.action_dim], v,
+          "actions[" + std::to_string(agent) + "]." + spec_->action_names[k % spec_->action_dim], v,
           "must be finite and within [-1, 1]");
     }
   }
@@ -89,7 +99,7 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
   if (episode_over_) {
     return Status(StatusCode::kFailedPrecondition, "the episode has ended; reset first");
   }
-  const int m = spec_.num_agents;
+  const int m = spec_->num_agents;
   for (int i = 0; i < m; ++i) was_present_[i] = sim_.present(i) ? 1 : 0;
 
   StepEvents events;

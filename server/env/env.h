@@ -46,10 +46,14 @@ class Env {
  public:
   // Validates the config and builds the env; fails naming the bad field.
   static Status Create(const EnvConfig& config, std::unique_ptr<Env>* out);
+  // Builds `count` envs of one config that share one spec: the spec's feature names are the
+  // larger part of a new env's memory, and read only at the handshake.
+  static Status CreateMany(const EnvConfig& config, int count,
+                           std::vector<std::unique_ptr<Env>>* out);
 
   // The config and the spec derived from it.
   const EnvConfig& config() const { return config_; }
-  const EnvSpec& spec() const { return spec_; }
+  const EnvSpec& spec() const { return *spec_; }
 
   // Starts an episode on the scenario generated from `seed`; writes the first observation,
   // zero rewards and flags, and active = 1 for every slot.
@@ -84,11 +88,11 @@ class Env {
   const RewardTerms& last_reward_terms() const { return last_terms_; }
 
  private:
-  explicit Env(const EnvConfig& config);
+  Env(const EnvConfig& config, std::shared_ptr<const EnvSpec> spec);
   void ExecuteTurn(int slot, float action, StepEvents* events);
 
   const EnvConfig config_;
-  const EnvSpec spec_;
+  const std::shared_ptr<const EnvSpec> spec_;  // shared by the envs of one CreateMany
   Simulator sim_;
   ObservationBuilder observer_;
   DriftCache drift_;

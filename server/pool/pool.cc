@@ -35,8 +35,8 @@ Status Pool::Create(const EnvConfig& config, int num_envs, const std::vector<uin
   }
   Scenario probe;  // refuse densities the generator cannot meet now, not at the first reset
   ATCSIM_RETURN_IF_ERROR(GenerateScenario(config.scenario, first[0], &probe));
-  std::vector<std::unique_ptr<Env>> envs(num_envs);
-  for (int i = 0; i < num_envs; ++i) ATCSIM_RETURN_IF_ERROR(Env::Create(config, &envs[i]));
+  std::vector<std::unique_ptr<Env>> envs;
+  ATCSIM_RETURN_IF_ERROR(Env::CreateMany(config, num_envs, &envs));
   out->reset(new Pool(std::move(envs), std::move(first), with_state));
   return Status::Ok();
 }

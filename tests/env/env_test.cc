@@ -225,5 +225,34 @@ TEST_CASE("Same seed and actions give the same bits, different seeds differ") {
   }
 }
 
+TEST_CASE("CreateMany builds envs that share one spec and step like separate ones") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PA", &c).ok());
+  c.scenario.num_aircraft = 6;
+  std::vector<std::unique_ptr<Env>> envs;
+  REQUIRE(Env::CreateMany(c, 3, &envs).ok());
+  REQUIRE(envs.size() == 3);
+  CHECK(&envs[0]->spec() == &envs[2]->spec());
+  std::unique_ptr<Env> alone;
+  REQUIRE(Env::Create(c, &alone).ok());
+  CHECK(alone->spec().obs_dim == envs[1]->spec().obs_dim);
+  CHECK(alone->spec().obs_features.size() == envs[1]->spec().obs_features.size());
+  OwnedBuffers shared(envs[1]->spec()), own(alone->spec());
+  REQUIRE(envs[1]->Reset(9, shared.view()).ok());
+  REQUIRE(alone->Reset(9, own.view()).ok());
+  std::vector<float> a(6, 0.3f);
+  for (int k = 0; k < 20; ++k) {
+    REQUIRE(envs[1]->Step(a.data(), shared.view()).ok());
+    REQUIRE(alone->Step(a.data(), own.view()).ok());
+  }
+  CHECK(std::memcmp(shared.obs.data(), own.obs.data(), own.obs.size() * 4) == 0);
+
+  c.num_neighbours = -1;
+  const Status bad = Env::CreateMany(c, 2, &envs);
+  CHECK(bad.code() == StatusCode::kInvalidArgument);
+  CHECK_THAT(bad.message(), Catch::Contains("num_neighbours"));
+  CHECK(envs.size() == 3);  // a refused call leaves the output alone
+}
+
 }  // namespace
 }  // namespace atcsim

@@ -152,6 +152,13 @@ TEST_CASE("Reset to the test set gives the set's scenarios") {
   CHECK(pool->env(1).scenario().seed == seed);
 }
 
+TEST_CASE("A pool's envs share one spec") {
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("SA", 5), 3, {}, 0, false, &pool).ok());
+  CHECK(&pool->spec() == &pool->env(1).spec());
+  CHECK(&pool->env(0).spec() == &pool->env(2).spec());
+}
+
 TEST_CASE("Pool creation refuses bad configs and unmeetable densities") {
   std::unique_ptr<Pool> pool;
   CHECK(Pool::Create(Config("SA", 5), 0, {}, 0, false, &pool).code() ==

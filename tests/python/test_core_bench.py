@@ -42,3 +42,23 @@ def test_cold_kb_adds_the_cold_step_and_its_ratio_to_the_warm_one():
         # The microseconds are printed to one decimal (a few per cent of a 3 us step), the
         # ratio of the unrounded ones to two.
         assert abs(ratio - cold / warm) <= 0.005 + 0.05 * cold / warm
+
+
+def test_heap_per_env_precedes_the_pool_rows():
+    out = run()
+    match = re.search(r"heap per env, SA M=20 N=4, a pool of 128 \(malloc's count\): "
+                      r"([\d.]+) KB once created, ([\d.]+) KB after a reset and 5 steps", out)
+    assert match, out
+    created, stepped = float(match.group(1)), float(match.group(2))
+    # Stepping adds each env's simulator arrays and its share of the batch outputs: 20 agents'
+    # observations of 36 floats alone are 2.8 KB.
+    assert 0 < created < stepped
+    assert stepped - created > 20 * 36 * 4 / 1024
+    assert out.index("heap per env") < out.index("pool step")
+
+
+def test_no_pool_rows_and_no_heap_line_with_pool_envs_none():
+    out = subprocess.run([str(BENCH_CORE), "--envs", "SA", "--aircraft", "10", "--neighbours", "2",
+                          "--seconds", "0.02", "--repeats", "1", "--pool-envs", "none"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "pool step" not in out and "heap per env" not in out
