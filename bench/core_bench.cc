@@ -159,11 +159,21 @@ double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
   return agent_steps / stepping;
 }
 
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
+// Bytes malloc has handed out and not had back: from its arenas, and the large blocks it maps
+// one by one (whether a block is mapped depends on what was freed before, so both count).
+size_t HeapInUse() {
+  const struct mallinfo2 info = mallinfo2();
+  return info.uordblks + info.hblkhd;
+}
+#define ATCSIM_HAVE_HEAP_IN_USE 1
+#endif
+
 // Heap bytes per env of a pool of `num_envs` SA envs (M = 20, N = 4), by malloc's count of the
 // bytes in use: once created, and after a reset and five steps (the envs' simulators, and the
 // batch's output arrays, which the server keeps per pool). False where it cannot be counted.
 bool PoolHeapPerEnv(int num_envs, double* created_bytes, double* stepped_bytes) {
-#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
+#ifdef ATCSIM_HAVE_HEAP_IN_USE
   EnvConfig c;
   MakeEnvConfig("SA", &c);
   c.scenario.num_aircraft = 20;
@@ -171,17 +181,17 @@ bool PoolHeapPerEnv(int num_envs, double* created_bytes, double* stepped_bytes) 
   ThreadPool threads(1);
   BatchResult out;
   std::vector<float> actions(static_cast<size_t>(num_envs) * 20 * 2, 0.0f);
-  const size_t before = mallinfo2().uordblks;
+  const size_t before = HeapInUse();
   std::unique_ptr<Pool> pool;
   if (!Pool::Create(c, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool).ok()) {
     return false;
   }
-  const size_t created = mallinfo2().uordblks;
+  const size_t created = HeapInUse();
   if (!pool->Reset({}, ResetSpec{}, &threads, &out).ok()) return false;
   for (int k = 0; k < 5; ++k) {
     if (!pool->Step({}, actions.data(), actions.size(), &threads, &out).ok()) return false;
   }
-  const size_t stepped = mallinfo2().uordblks;
+  const size_t stepped = HeapInUse();
   *created_bytes = static_cast<double>(created - before) / num_envs;
   *stepped_bytes = static_cast<double>(stepped - before) / num_envs;
   return true;
