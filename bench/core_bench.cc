@@ -5,10 +5,10 @@
 // only ever slow a run down, so the best run is the least disturbed one.
 // Then the pool's batched step (SA, M = 20, N = 4, autoresets and the batch's output arrays
 // included) for a few batch sizes: what the server's step costs before any protocol, beside the
-// client bench's CPU time per request, and the heap a pool's env takes (malloc's count). With
-// --cold-kb K the pool rows add the same step with K KB
-// of other memory touched before each call (outside the timing): a server's step runs after the
-// client, the I/O threads and the kernel have had the cores, and so with its caches cold.
+// client bench's CPU time per request, and before it the heap a pool's env takes (malloc's
+// count). With --cold-kb K the pool rows add the same step with K KB of other memory touched
+// before each call (outside the timing): a server's step runs after the client, the I/O threads
+// and the kernel have had the cores, and so with its caches cold.
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
 //                          [--pool-envs 1,16,64,256 | none] [--cold-kb 0]
