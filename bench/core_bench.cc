@@ -114,18 +114,24 @@ double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budg
   return agent_steps / elapsed;
 }
 
+// The pool rows' env: SA, M = 20, N = 4.
+EnvConfig PoolEnvConfig() {
+  EnvConfig c;
+  MakeEnvConfig("SA", &c);
+  c.scenario.num_aircraft = 20;
+  c.num_neighbours = 4;
+  return c;
+}
+
 // Agent-steps per second of one pool of `num_envs` SA envs (M = 20, N = 4) stepped on one
 // thread, every env stepping (and autoresetting) in every call; *us_per_step gets the
 // microseconds per call. With cold_bytes > 0 that much other memory is written before each call,
 // untimed, so that the call finds the pool's data out of the caches.
 double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
                                double* us_per_step) {
-  EnvConfig c;
-  MakeEnvConfig("SA", &c);
-  c.scenario.num_aircraft = 20;
-  c.num_neighbours = 4;
   std::unique_ptr<Pool> pool;
-  Status s = Pool::Create(c, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool);
+  Status s =
+      Pool::Create(PoolEnvConfig(), num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool);
   ThreadPool threads(1);
   BatchResult out;
   if (s.ok()) s = pool->Reset({}, ResetSpec{}, &threads, &out);
@@ -174,13 +180,11 @@ size_t HeapInUse() {
 // batch's output arrays, which the server keeps per pool). False where it cannot be counted.
 bool PoolHeapPerEnv(int num_envs, double* created_bytes, double* stepped_bytes) {
 #ifdef ATCSIM_HAVE_HEAP_IN_USE
-  EnvConfig c;
-  MakeEnvConfig("SA", &c);
-  c.scenario.num_aircraft = 20;
-  c.num_neighbours = 4;
+  const EnvConfig c = PoolEnvConfig();
   ThreadPool threads(1);
   BatchResult out;
-  std::vector<float> actions(static_cast<size_t>(num_envs) * 20 * 2, 0.0f);
+  std::vector<float> actions(
+      static_cast<size_t>(num_envs) * c.scenario.num_aircraft * c.action_dim(), 0.0f);
   const size_t before = HeapInUse();
   std::unique_ptr<Pool> pool;
   if (!Pool::Create(c, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool).ok()) {

@@ -13,15 +13,16 @@ from atcsim.connection import Connection
 from conftest import REPO
 
 
-def load_bench():
-    spec = importlib.util.spec_from_file_location("client_bench",
-                                                  REPO / "bench" / "client_bench.py")
+def load_bench_script(name):
+    """bench/<name>.py as a module; it is registered by name, as the other scripts import it."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "bench" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(name, module)
     spec.loader.exec_module(module)
     return module
 
 
-bench = load_bench()
+bench = load_bench_script("client_bench")
 
 
 def test_client_work_steps_the_stub_only_and_closes_through_the_real_socket(server):
@@ -80,14 +81,6 @@ def test_pinned_against_free_measures_every_mode(server):
         assert len(cells) == 4 and all(rate > 0 for rate in cells)  # free, --cpus, --io-cpus, shm
 
 
-def load_cpu_split():
-    sys.modules.setdefault("client_bench", bench)  # what cpu_split imports by name
-    spec = importlib.util.spec_from_file_location("cpu_split", REPO / "bench" / "cpu_split.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_cpu_clock_split_puts_a_busy_loop_in_user_time(server):
     clock = bench.CpuClock.create(server.process.pid, split=True)
     if clock is None:  # no /proc
@@ -106,7 +99,7 @@ def test_cpu_clock_split_puts_a_busy_loop_in_user_time(server):
 
 
 def test_cpu_split_measures_both_transports_and_closes_its_pools(server):
-    figures = load_cpu_split().measure(server, 2, 0.2, 1)
+    figures = load_bench_script("cpu_split").measure(server, 2, 0.2, 1)
     assert list(figures) == ["socket", "shared memory"]
     for rate, cpu in figures.values():
         assert rate > 0
@@ -126,7 +119,7 @@ def test_cpu_split_prints_its_table():
     assert re.search(r"agent-steps/s +\d+\.\d+M +\d+\.\d+M", out)  # both transports
 
 
-def test_server_ab_prints_both_builds_and_the_comparison(tmp_path):
+def test_server_ab_prints_both_builds_and_the_comparison():
     binary = REPO / "build" / "atcsim-server"
     out = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), str(binary),
                           str(binary), "--envs", "2", "--threads", "1,2", "--rounds", "2",
