@@ -129,9 +129,9 @@ EnvConfig PoolEnvConfig() {
 // untimed, so that the call finds the pool's data out of the caches.
 double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
                                double* us_per_step) {
+  const EnvConfig config = PoolEnvConfig();
   std::unique_ptr<Pool> pool;
-  Status s =
-      Pool::Create(PoolEnvConfig(), num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool);
+  Status s = Pool::Create(config, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool);
   ThreadPool threads(1);
   BatchResult out;
   if (s.ok()) s = pool->Reset({}, ResetSpec{}, &threads, &out);
@@ -140,7 +140,8 @@ double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
     return 0;
   }
   Rng rng(1);
-  const size_t per_step = static_cast<size_t>(num_envs) * 20 * pool->spec().action_dim;
+  const size_t per_step =
+      static_cast<size_t>(num_envs) * config.scenario.num_aircraft * config.action_dim();
   std::vector<float> actions(per_step * 8);
   for (float& a : actions) a = static_cast<float>(rng.Uniform(-1, 1));
   std::vector<unsigned char> other(cold_bytes);
