@@ -24,7 +24,10 @@
    request of each side;
 7. two in flight with the server on a CPU of its own and this client on the other (server --cpus;
    os.sched_setaffinity here), and with the server's I/O thread moved beside the client
-   (--io-cpus), interleaved with the unpinned figure: what pinning is worth.
+   (--io-cpus), interleaved with the unpinned figure: what pinning is worth;
+8. beside every table, the share of the CPU time this machine's threads wanted that its
+   hypervisor gave to other guests meanwhile ("steal" in /proc/stat): on a shared VM the figures
+   fall as it rises.
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
                                              [--server-spin-us 200]
@@ -155,6 +158,47 @@ class EchoRoundTrip:
 
     def close(self):
         self.sock.close()
+
+
+class StealClock:
+    """The share of the CPU time this machine's threads wanted that its hypervisor gave to other
+    guests instead, since construction: /proc/stat's "steal" ticks over steal plus busy ticks
+    (every CPU together; idle and iowait ticks left out, since an idle vCPU has nothing to lose).
+    On this project's 2-vCPU VM a 64-env cell's agent-steps/s fell as it rose (README, "The
+    VM's slow phases are the host's steal time")."""
+
+    PATH = "/proc/stat"
+
+    def __init__(self):
+        self.start = self.read()
+
+    @classmethod
+    def read(cls):
+        """(steal, busy) ticks since boot, or None where /proc/stat has no steal field."""
+        try:
+            with open(cls.PATH) as f:
+                fields = f.readline().split()
+        except OSError:
+            return None
+        if len(fields) < 9 or fields[0] != "cpu":
+            return None
+        # user nice system idle iowait irq softirq steal (guest time is inside user already)
+        user, nice, system, _, _, irq, softirq, steal = (int(v) for v in fields[1:9])
+        return steal, user + nice + system + irq + softirq
+
+    def share(self):
+        """Stolen ticks over stolen plus busy ticks since construction, in [0, 1]; None where
+        /proc/stat cannot tell or no such tick has passed."""
+        end = self.read()
+        if self.start is None or end is None:
+            return None
+        steal, busy = (e - s for e, s in zip(end, self.start))
+        return steal / (steal + busy) if steal + busy > 0 else None
+
+    def text(self):
+        """The share as a percentage for a table, "n/a" where unknown."""
+        share = self.share()
+        return "n/a" if share is None else f"{100 * share:.0f}%"
 
 
 class ServerClock:
@@ -455,7 +499,8 @@ def core_speed(seconds, batch_sizes=BATCH_SIZES):
     lines = out.splitlines()
     line = [l for l in lines if l.startswith("SA ")][0]
     pool_at = next(i for i, l in enumerate(lines) if l.startswith("pool step"))
-    pool_us = {int(f[0]): float(f[2]) for f in (l.split() for l in lines[pool_at + 2:]) if f}
+    rows = itertools.takewhile(str.strip, lines[pool_at + 2:])  # up to the steal line's gap
+    pool_us = {int(f[0]): float(f[2]) for f in (l.split() for l in rows)}
     return float(re.split(r"\s+", line.strip())[2]) * 1e6, pool_us
 
 
@@ -471,6 +516,7 @@ def main():
                         help="--spin-us of the busy-polling server in the round-trip rows")
     args = parser.parse_args()
 
+    whole_run = StealClock()
     echo, echo_endpoint = start_echo()
     binary = str(BUILD / "atcsim-server")
     server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads, binary=binary)
@@ -499,6 +545,7 @@ def main():
                           BareRoundTrip(steps[0], decode=True),
                           EchoRoundTrip(busy_endpoint, steps[0].response_bytes, 0.0)]
             clocks = [ServerClock(server.endpoint), ServerClock(spinning.endpoint)]
+            steal = StealClock()
             try:
                 step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
                                                                  args.iterations)
@@ -528,6 +575,7 @@ def main():
             for label, (handle, send) in zip(("sleeping", "spinning"), server_us):
                 print(f"  {label} server's own time per step (its stats, mean): handle "
                       f"{handle:5.1f} us + send {send:5.1f} us")
+            print(f"  host steal during these round trips: {steal.text()} of the CPU time wanted")
         # What of the round trip is the client's own Python, without the socket: the part the
         # floors above cannot separate from its cold caches.
         work = client_work(server.endpoint)
@@ -546,18 +594,19 @@ def main():
                   "from its stats, and the share of the wall time it was busy):")
             print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
             print(f"  {'envs/request':>12} {'threads':>7} {'sync':>8} {'2 in flight':>12} "
-                  f"{'best/core':>10}   server us (busy): sync, 2 in flight")
+                  f"{'best/core':>10}   server us (busy): sync, 2 in flight      host steal")
             cpu_rows = []
             for n in BATCH_SIZES:
                 for threads, endpoint_server in servers.items():
                     endpoint, pid = endpoint_server.endpoint, endpoint_server.process.pid
+                    steal = StealClock()
                     sync, sync_us, sync_busy, _, _ = throughput(endpoint, n, args.seconds, False)
                     piped, piped_us, piped_busy, cpu_us, per_request = throughput(
                         endpoint, n, args.seconds, True, pid)
                     best = max(sync, piped)
                     print(f"  {n:>12} {threads:>7} {sync / 1e6:7.2f}M {piped / 1e6:11.2f}M "
                           f"{best / core:9.2f}x   {sync_us:7.1f} ({sync_busy:4.0%}), "
-                          f"{piped_us:7.1f} ({piped_busy:4.0%})")
+                          f"{piped_us:7.1f} ({piped_busy:4.0%})   {steal.text():>10}")
                     if cpu_us:
                         cpu_rows.append((n, threads, piped, cpu_us, per_request))
             if cpu_rows:
@@ -579,6 +628,7 @@ def main():
                           f"   {pool_us[n]:9.1f}")
                 print("  (pool step: atcsim-bench-core's in-process step of that many envs on one "
                       "thread, us; the server column less it is what serving a request adds)")
+            steal = StealClock()
             shared = shared_against_socket(servers, args.seconds)
             print(f"\ntwo in flight, replies on the socket and in shared memory (the default with "
                   f"a local server), interleaved, median of {SHARED_ROUNDS} cells each; CPU per "
@@ -600,6 +650,8 @@ def main():
                 print(f"  {n:>12} {threads:>7} {socket_rate / 1e6:7.2f}M "
                       f"{shared_rate / 1e6:6.2f}M ({shared_rate / socket_rate:4.2f}x)   "
                       f"{split(socket_cpu)} {split(shared_cpu)}")
+            print(f"  host steal during this table: {steal.text()} of the CPU time wanted")
+            steal = StealClock()
             pinning = pinned_against_free(servers[1], binary, args.seconds)
             if pinning:
                 a, b, figures = pinning
@@ -612,10 +664,14 @@ def main():
                 for n, (free, *pinned) in figures.items():
                     print(f"  {n:>12} {free / 1e6:7.2f}M" +
                           "".join(f" {p / 1e6:6.2f}M ({p / free:4.2f}x)" for p in pinned))
+                print(f"  host steal during this table: {steal.text()} of the CPU time wanted")
         finally:
             for extra in servers.values():
                 if extra is not server:
                     extra.stop()
+        print(f"\nhost steal over the whole run: {whole_run.text()} of the CPU time wanted (what "
+              f"of the CPU time this machine's threads wanted its hypervisor gave to other guests, "
+              f"/proc/stat)")
     finally:
         server.stop()
         spinning.stop()

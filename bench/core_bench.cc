@@ -8,7 +8,8 @@
 // client bench's CPU time per request, and before it the heap a pool's env takes (malloc's
 // count). With --cold-kb K the pool rows add the same step with K KB of other memory touched
 // before each call (outside the timing): a server's step runs after the client, the I/O threads
-// and the kernel have had the cores, and so with its caches cold.
+// and the kernel have had the cores, and so with its caches cold. Last, after a blank line, what
+// of the CPU time the run wanted the machine's hypervisor gave to other guests.
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
 //                          [--pool-envs 1,16,64,256 | none] [--cold-kb 0]
@@ -206,6 +207,23 @@ bool PoolHeapPerEnv(int num_envs, double* created_bytes, double* stepped_bytes) 
 #endif
 }
 
+// The "steal" ticks and the busy ticks since boot, every CPU together, from /proc/stat's first
+// line (user nice system idle iowait irq softirq steal; idle and iowait are not busy); false
+// where it has no steal field. On a shared VM the figures fall as the host's steal rises
+// (README), so the run reports what of the CPU time it wanted the host gave to other guests.
+bool ReadStealTicks(unsigned long long* steal, unsigned long long* busy) {
+  std::FILE* f = std::fopen("/proc/stat", "r");
+  if (f == nullptr) return false;
+  unsigned long long t[8];
+  const int got = std::fscanf(f, "cpu %llu %llu %llu %llu %llu %llu %llu %llu", &t[0], &t[1], &t[2],
+                              &t[3], &t[4], &t[5], &t[6], &t[7]);
+  std::fclose(f);
+  if (got != 8) return false;
+  *steal = t[7];
+  *busy = t[0] + t[1] + t[2] + t[5] + t[6];
+  return true;
+}
+
 std::vector<std::string> SplitList(const std::string& text) {
   std::vector<std::string> out;
   std::stringstream ss(text);
@@ -249,6 +267,8 @@ int Main(int argc, char** argv) {
       return 2;
     }
   }
+  unsigned long long steal_start = 0, busy_start = 0;
+  const bool steal_known = ReadStealTicks(&steal_start, &busy_start);
   std::printf(
       "atcsim-bench-core: one thread, best of %d x %.2f s per cell; agent-steps/s "
       "(millions)\n",
@@ -313,6 +333,15 @@ int Main(int argc, char** argv) {
       if (cold_kb > 0) std::printf("   %12.1f (%4.2fx)", cold_us, cold_us / us);
       std::printf("\n");
       std::fflush(stdout);
+    }
+  }
+  unsigned long long steal_end = 0, busy_end = 0;
+  if (steal_known && ReadStealTicks(&steal_end, &busy_end)) {
+    const double steal = static_cast<double>(steal_end - steal_start);
+    const double wanted = steal + static_cast<double>(busy_end - busy_start);
+    if (wanted > 0) {
+      std::printf("\nhost steal during this run: %.0f%% of the CPU time wanted (/proc/stat)\n",
+                  100.0 * steal / wanted);
     }
   }
   return failed ? 1 : 0;

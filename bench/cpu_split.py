@@ -16,7 +16,8 @@ import argparse
 import os
 
 from atcsim import LocalServer
-from client_bench import BUILD, CpuClock, core_speed, pin_this_process, shared_against_socket
+from client_bench import (BUILD, CpuClock, StealClock, core_speed, pin_this_process,
+                          shared_against_socket)
 
 TRANSPORTS = ("socket", "shared memory")  # in the order shared_against_socket measures them
 
@@ -45,6 +46,7 @@ def main():
     server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads,
                          binary=str(BUILD / "atcsim-server"), cpus=[0] if args.pinned else None)
     before = pin_this_process({1}) if args.pinned else None
+    steal = StealClock()
     try:
         figures = measure(server, args.envs, args.seconds, args.rounds)
     finally:
@@ -78,6 +80,7 @@ def main():
         print("  the server loop's user time less that step: " + ", ".join(
             f"{figures[label][1]['server user'] - step:.1f} us ({label})"
             for label in TRANSPORTS))
+    print(f"  host steal during the cells: {steal.text()} of the CPU time wanted (/proc/stat)")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,9 @@ On a shared VM the speed drifts by 20% and more between minutes, so two builds t
 the other compare the minutes rather than the builds. This starts one server per build and thread
 count and cycles through all of them in every round, one short cell each, so a drift reaches
 every server alike; each cell keeps two requests of --envs envs in flight (as client_bench.py's
-throughput rows do). It prints the median of each over the rounds, every cell, and in how many
-rounds the second build beat the first with the same thread count.
+throughput rows do). It prints the median of each over the rounds, every cell, in how many
+rounds the second build beat the first with the same thread count, and the share of the CPU time
+the hypervisor gave to other guests in each round (client_bench.StealClock).
 
 Usage: .venv/bin/python bench/server_ab.py BASELINE_BINARY CANDIDATE_BINARY [--envs 64]
                                            [--threads 1,2] [--rounds 6] [--seconds 1] [--socket]
@@ -18,26 +19,30 @@ import pathlib
 import numpy as np
 
 from atcsim import LocalServer
-from client_bench import throughput
+from client_bench import StealClock, throughput
 
 
 def compare(binaries, envs, threads, rounds, seconds, shared_memory):
     """Agent-steps/s of every (binary index, thread count), one cell each per round, in the
-    same order every round after a short warm-up cell each."""
+    same order every round after a short warm-up cell each; and the host's steal share (None
+    where unknown) of each round."""
     servers = {(b, t): LocalServer(bind="tcp://127.0.0.1:0", threads=t, binary=str(path))
                for b, path in enumerate(binaries) for t in threads}
     cells = {key: [] for key in servers}
+    steal = []
     try:
         for server in servers.values():
             throughput(server.endpoint, envs, min(0.3, seconds), True, shared_memory=shared_memory)
         for _ in range(rounds):
+            clock = StealClock()
             for key, server in servers.items():
                 cells[key].append(throughput(server.endpoint, envs, seconds, True,
                                              shared_memory=shared_memory)[0])
+            steal.append(clock.share())
     finally:
         for server in servers.values():
             server.stop()
-    return cells
+    return cells, steal
 
 
 def main():
@@ -64,7 +69,7 @@ def main():
     if args.envs < 1 or args.rounds < 1 or args.seconds <= 0:
         parser.error("--envs and --rounds must be at least 1 and --seconds above 0")
 
-    cells = compare((args.baseline, args.candidate), args.envs, threads, args.rounds,
+    cells, steal = compare((args.baseline, args.candidate), args.envs, threads, args.rounds,
                     args.seconds, not args.socket)
     transport = "tcp loopback" if args.socket else "replies in shared memory"
     print(f"{args.envs} envs per request, two in flight, {transport}, {args.rounds} rounds of "
@@ -78,6 +83,8 @@ def main():
         ratio = np.median(cells[(1, t)]) / np.median(cells[(0, t)])
         print(f"  --threads {t}: candidate / baseline {ratio:.2f}x (medians); faster in {wins} of "
               f"{args.rounds} rounds")
+    print("  host steal per round (of the CPU time wanted, given to other guests): " +
+          " ".join("n/a" if share is None else f"{100 * share:.0f}%" for share in steal))
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 
 from atcsim._proto import pb
 from atcsim.connection import Connection
@@ -110,6 +111,45 @@ def test_cpu_split_measures_both_transports_and_closes_its_pools(server):
     assert stats.pools == 0
 
 
+def test_steal_clock_reads_this_machines_ticks():
+    if bench.StealClock.read() is None:
+        return  # no /proc/stat steal field here: the other tests cover the parse
+    steal, total = bench.StealClock.read()
+    assert 0 <= steal <= total
+    clock = bench.StealClock()
+    deadline = time.monotonic() + 5
+    while clock.share() is None and time.monotonic() < deadline:
+        pass  # busy until a tick passes
+    share = clock.share()
+    assert share is not None and 0 <= share <= 1
+    assert re.fullmatch(r"\d+%", clock.text())
+
+
+def test_steal_clock_takes_the_stolen_share_of_the_busy_and_stolen_ticks(tmp_path, monkeypatch):
+    stat = tmp_path / "stat"
+    monkeypatch.setattr(bench.StealClock, "PATH", str(stat))
+    # user nice system idle iowait irq softirq steal guest guest_nice; then a per-CPU line
+    stat.write_text("cpu  10 0 10 70 0 0 0 10 5 0\ncpu0 5 0 5 35 0 0 0 5 0 0\n")
+    clock = bench.StealClock()
+    assert clock.start == (10, 20)  # steal; user + nice + system + irq + softirq
+    assert clock.share() is None  # no tick since
+    stat.write_text("cpu  10 0 10 170 0 0 0 10 5 0\n")
+    assert clock.share() is None  # idle ticks only: nothing wanted, nothing lost
+    # 20 user, 10 system and 10 stolen ticks more (and idle and iowait ones, left out).
+    stat.write_text("cpu  30 0 20 130 40 0 0 20 5 0\n")
+    assert clock.share() == 0.25
+    assert clock.text() == "25%"
+
+
+def test_steal_clock_says_so_where_the_kernel_has_no_steal_field(tmp_path, monkeypatch):
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  10 0 10 70\n")
+    monkeypatch.setattr(bench.StealClock, "PATH", str(stat))
+    assert bench.StealClock().share() is None and bench.StealClock().text() == "n/a"
+    monkeypatch.setattr(bench.StealClock, "PATH", str(tmp_path / "missing"))
+    assert bench.StealClock().text() == "n/a"
+
+
 def test_cpu_split_prints_its_table():
     out = subprocess.run([sys.executable, str(REPO / "bench" / "cpu_split.py"), "--envs", "2",
                           "--seconds", "0.2", "--rounds", "1"],
@@ -117,6 +157,7 @@ def test_cpu_split_prints_its_table():
     assert "CPU per request, 2 envs per request" in out
     assert "the pool's in-process step of 2 envs" in out
     assert re.search(r"agent-steps/s +\d+\.\d+M +\d+\.\d+M", out)  # both transports
+    assert re.search(r"host steal during the cells: (\d+%|n/a) of the CPU time wanted", out)
 
 
 def test_server_ab_prints_both_builds_and_the_comparison():
@@ -133,6 +174,7 @@ def test_server_ab_prints_both_builds_and_the_comparison():
     for threads in (1, 2):
         assert re.search(rf"--threads {threads}: candidate / baseline \d+\.\d+x \(medians\); "
                          rf"faster in [0-2] of 2 rounds", out)
+    assert re.search(r"host steal per round \(.*\): (\d+%|n/a) (\d+%|n/a)\n", out)
 
 
 def test_server_ab_names_a_missing_binary(tmp_path):

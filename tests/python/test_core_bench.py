@@ -1,6 +1,8 @@
 """atcsim-bench-core's pool rows, as the client bench and cpu_split read them (no timing is
 checked)."""
 
+import itertools
+import os
 import re
 import subprocess
 
@@ -17,7 +19,8 @@ POOL_ARGS = ["--envs", "SA", "--aircraft", "20", "--neighbours", "4", "--seconds
 def pool_rows(out):
     lines = out.splitlines()
     header = next(i for i, line in enumerate(lines) if line.startswith("pool step"))
-    return lines[header + 1], [line.split() for line in lines[header + 2:] if line.strip()]
+    rows = itertools.takewhile(str.strip, lines[header + 2:])  # the steal line follows a gap
+    return lines[header + 1], [line.split() for line in rows]
 
 
 def run(*extra):
@@ -62,3 +65,16 @@ def test_no_pool_rows_and_no_heap_line_with_pool_envs_none():
                           "--seconds", "0.02", "--repeats", "1", "--pool-envs", "none"],
                          capture_output=True, text=True, check=True, timeout=120).stdout
     assert "pool step" not in out and "heap per env" not in out
+
+
+def test_the_hosts_steal_comes_last_after_a_gap():
+    out = run()
+    if not os.path.exists("/proc/stat"):
+        assert "host steal" not in out
+        return
+    lines = out.rstrip("\n").splitlines()
+    match = re.fullmatch(r"host steal during this run: (\d+)% of the CPU time wanted "
+                         r"\(/proc/stat\)", lines[-1])
+    assert match, out
+    assert 0 <= int(match.group(1)) <= 100
+    assert lines[-2] == ""
