@@ -491,7 +491,8 @@ def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS, batch_sizes=BA
 
 def core_speed(seconds, batch_sizes=BATCH_SIZES):
     """The in-process figures of atcsim-bench-core in this run: the env's agent-steps per second
-    (SA M=20 N=4, one thread) and the pool's microseconds per batched step by batch size."""
+    (SA M=20 N=4, one thread), the pool's microseconds per batched step by batch size, and the
+    host's steal during it as text ("n/a" where it printed none)."""
     out = subprocess.run([str(BUILD / "atcsim-bench-core"), "--envs", "SA", "--aircraft", "20",
                           "--neighbours", "4", "--seconds", str(seconds),
                           "--pool-envs", ",".join(str(n) for n in batch_sizes)],
@@ -501,7 +502,9 @@ def core_speed(seconds, batch_sizes=BATCH_SIZES):
     pool_at = next(i for i, l in enumerate(lines) if l.startswith("pool step"))
     rows = itertools.takewhile(str.strip, lines[pool_at + 2:])  # up to the steal line's gap
     pool_us = {int(f[0]): float(f[2]) for f in (l.split() for l in rows)}
-    return float(re.split(r"\s+", line.strip())[2]) * 1e6, pool_us
+    steal = re.search(r"^host steal during this run: (\d+%)", out, re.MULTILINE)
+    return (float(re.split(r"\s+", line.strip())[2]) * 1e6, pool_us,
+            steal.group(1) if steal else "n/a")
 
 
 def main():
@@ -584,7 +587,7 @@ def main():
         for label, us in work.items():
             print(f"  {label:<26} {us:7.1f} us   ({us / sleeping_echo_us:4.2f}x the sleeping "
                   f"client's raw echo)")
-        core, pool_us = core_speed(1.0)
+        core, pool_us, core_steal = core_speed(1.0)
         # A server per thread count: a second worker pays on some machines (its half of a big
         # batch fits its own core's cache) and not on others.
         servers = {t: server if t == args.threads else
@@ -592,7 +595,7 @@ def main():
         try:
             print("\nbatched throughput to Python, SA M=20 N=4 (agent-steps/s; server us/request "
                   "from its stats, and the share of the wall time it was busy):")
-            print(f"  in-process core, one thread: {core / 1e6:6.2f} M")
+            print(f"  in-process core, one thread: {core / 1e6:6.2f} M (host steal {core_steal})")
             print(f"  {'envs/request':>12} {'threads':>7} {'sync':>8} {'2 in flight':>12} "
                   f"{'best/core':>10}   server us (busy): sync, 2 in flight      host steal")
             cpu_rows = []

@@ -42,7 +42,7 @@ def main():
     if args.pinned and not {0, 1} <= os.sched_getaffinity(0):
         parser.error("--pinned needs CPUs 0 and 1")
 
-    _, pool_us = core_speed(0.3, (args.envs,))
+    _, pool_us, _ = core_speed(0.3, (args.envs,))
     server = LocalServer(bind="tcp://127.0.0.1:0", threads=args.threads,
                          binary=str(BUILD / "atcsim-server"), cpus=[0] if args.pinned else None)
     before = pin_this_process({1}) if args.pinned else None

@@ -111,6 +111,13 @@ def test_cpu_split_measures_both_transports_and_closes_its_pools(server):
     assert stats.pools == 0
 
 
+def test_core_speed_reads_the_env_rate_the_pool_rows_and_the_steal():
+    rate, pool_us, steal = bench.core_speed(0.02, (1, 2))
+    assert rate > 0
+    assert sorted(pool_us) == [1, 2] and all(us > 0 for us in pool_us.values())
+    assert re.fullmatch(r"\d+%|n/a", steal)
+
+
 def test_steal_clock_reads_this_machines_ticks():
     if bench.StealClock.read() is None:
         return  # no /proc/stat steal field here: the other tests cover the parse
