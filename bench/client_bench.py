@@ -24,7 +24,9 @@
    request of each side;
 7. two in flight with the server on a CPU of its own and this client on the other (server --cpus;
    os.sched_setaffinity here), and with the server's I/O thread moved beside the client
-   (--io-cpus), interleaved with the unpinned figure: what pinning is worth;
+   (--io-cpus), interleaved with the unpinned figure: what pinning is worth; then two in flight in
+   shared memory with both sides spinning while they wait (server --spin-us, client spin_us)
+   against both sleeping, interleaved;
 8. beside every table, the share of the CPU time this machine's threads wanted that its
    hypervisor gave to other guests meanwhile ("steal" in /proc/stat): on a shared VM the figures
    fall as it rises.
@@ -53,6 +55,8 @@ BUILD = pathlib.Path(__file__).resolve().parents[1] / "build"
 BATCH_SIZES = (1, 16, 64, 256)  # envs per request in the throughput rows
 PINNED_ROUNDS = 3  # cells per mode and batch size in the pinned-against-free table
 SHARED_ROUNDS = 3  # cells per transport, batch size and server in the shared-memory table
+SPINNING_ROUNDS = 3  # cells per mode and batch size in the spinning-against-sleeping table
+SPINNING_BATCH_SIZES = (16, 64, 256)  # one env's figure is the round trips' spinning rows
 CLIENT_WORK_LOOPS = (7, 2000)  # best of this many timed loops of this many steps each
 
 
@@ -370,16 +374,18 @@ def interleaved(runners, iterations, block=250):
 
 
 def throughput(endpoint, num_envs, seconds, pipelined, server_pid=None, shared_memory=False,
-               cpu_split=False):
+               cpu_split=False, spin_us=0.0):
     """Agent-steps per second with ``num_envs`` envs per request: one request at a time, or
     (pipelined) two in flight over a pool of twice as many envs, the second half stepping while
     the learner takes in the first (what step_async/step_wait are for); with the server's own
     microseconds per request, the share of the time it was busy, and (given the server's pid)
     the CPU microseconds per request of each side (CpuClock, user and system time apart with
-    ``cpu_split``; None without /proc)."""
+    ``cpu_split``; None without /proc). ``spin_us``: the client busy-polls this long for each
+    reply (Connection)."""
     pool_envs = 2 * num_envs if pipelined else num_envs
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, pool_envs,
-                            endpoint=endpoint, seed=2, shared_memory=shared_memory)
+                            endpoint=endpoint, seed=2, shared_memory=shared_memory,
+                            spin_us=spin_us)
     env.reset()
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 1, (8,) + env.action_space.shape).astype(np.float32)
@@ -487,6 +493,32 @@ def shared_against_socket(servers, seconds, rounds=SHARED_ROUNDS, batch_sizes=BA
         return float(np.median(rates)), mean_cpu
 
     return {key: tuple(summary(*t) for t in transports) for key, transports in cells.items()}
+
+
+def spinning_against_sleeping(sleeping, spinning, seconds, client_spin_us=1000.0,
+                              rounds=SPINNING_ROUNDS, batch_sizes=SPINNING_BATCH_SIZES):
+    """Two in flight with the replies in shared memory, for each batch size alternately with
+    both sides sleeping while they wait (``sleeping``, a server without --spin-us, and a client
+    without spin_us) and both busy-polling (``spinning``, a server started with --spin-us, and a
+    client with ``client_spin_us``): for each the median agent-steps/s over ``rounds`` cells and
+    the median of the cells' host steal (None where unknown). A vCPU that idles gives its host
+    CPU back and waits for one when woken, which the guest counts as steal; a spinning one does
+    not idle."""
+    cells = {n: (([], []), ([], [])) for n in batch_sizes}
+    for _ in range(rounds):
+        for n, modes in cells.items():
+            for (rates, steals), server, spin_us in zip(modes, (sleeping, spinning),
+                                                         (0.0, client_spin_us)):
+                clock = StealClock()
+                rates.append(throughput(server.endpoint, n, seconds, True, shared_memory=True,
+                                        spin_us=spin_us)[0])
+                steals.append(clock.share())
+
+    def summary(rates, steals):
+        known = [x for x in steals if x is not None]
+        return float(np.median(rates)), float(np.median(known)) if known else None
+
+    return {n: tuple(summary(*mode) for mode in modes) for n, modes in cells.items()}
 
 
 def core_speed(seconds, batch_sizes=BATCH_SIZES):
@@ -668,6 +700,21 @@ def main():
                     print(f"  {n:>12} {free / 1e6:7.2f}M" +
                           "".join(f" {p / 1e6:6.2f}M ({p / free:4.2f}x)" for p in pinned))
                 print(f"  host steal during this table: {steal.text()} of the CPU time wanted")
+            spin = spinning_against_sleeping(server, spinning, args.seconds)
+            print(f"\ntwo in flight, server --threads {args.threads}, replies in shared memory: "
+                  f"both sides "
+                  f"sleeping while they wait (the default) and both spinning (server --spin-us "
+                  f"{args.server_spin_us}, client spin_us=1000), interleaved, median of "
+                  f"{SPINNING_ROUNDS} cells each, with the median host steal of the cells:")
+            print(f"  {'envs/request':>12} {'sleeping':>8} {'(steal)':>8} {'spinning':>17} "
+                  f"{'(steal)':>8}")
+
+            def percent(share):
+                return "n/a" if share is None else f"{100 * share:.0f}%"
+
+            for n, ((slept, slept_steal), (spun, spun_steal)) in spin.items():
+                print(f"  {n:>12} {slept / 1e6:7.2f}M {percent(slept_steal):>8} "
+                      f"{spun / 1e6:7.2f}M ({spun / slept:4.2f}x) {percent(spun_steal):>8}")
         finally:
             for extra in servers.values():
                 if extra is not server:

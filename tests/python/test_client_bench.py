@@ -71,6 +71,22 @@ def test_shared_against_socket_measures_both_transports(server):
     assert stats.pools == 0  # every cell closed its pool
 
 
+def test_spinning_against_sleeping_measures_both_modes(server_factory):
+    sleeping, spinning = server_factory(), server_factory(extra_args=["--spin-us", "200"])
+    figures = bench.spinning_against_sleeping(sleeping, spinning, 0.2, rounds=1,
+                                              batch_sizes=(2, 4))
+    assert set(figures) == {2, 4}
+    for modes in figures.values():
+        for rate, steal in modes:
+            assert rate > 0
+            assert steal is None or 0 <= steal <= 1
+    for each in (sleeping, spinning):
+        with Connection(each.endpoint) as conn:
+            stats = conn.call("stats", pb.StatsRequest())
+        assert stats.env_steps > 0  # each mode stepped its own server
+        assert stats.pools == 0  # and every cell closed its pool
+
+
 def test_pinned_against_free_measures_every_mode(server):
     result = bench.pinned_against_free(server, str(bench.BUILD / "atcsim-server"), 0.1, rounds=1)
     if result is None:  # one CPU: nothing to pin apart
