@@ -706,7 +706,7 @@ def main():
                   f"sleeping while they wait (the default) and both spinning (server --spin-us "
                   f"{args.server_spin_us}, client spin_us=1000), interleaved, median of "
                   f"{SPINNING_ROUNDS} cells each, with the median host steal of the cells:")
-            print(f"  {'envs/request':>12} {'sleeping':>8} {'(steal)':>8} {'spinning':>17} "
+            print(f"  {'envs/request':>12} {'sleeping':>8} {'(steal)':>8} {'spinning':>16} "
                   f"{'(steal)':>8}")
 
             def percent(share):
