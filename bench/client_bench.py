@@ -200,9 +200,13 @@ class StealClock:
         return steal / (steal + busy) if steal + busy > 0 else None
 
     def text(self):
-        """The share as a percentage for a table, "n/a" where unknown."""
-        share = self.share()
-        return "n/a" if share is None else f"{100 * share:.0f}%"
+        """The share so far as steal_text writes it."""
+        return steal_text(self.share())
+
+
+def steal_text(share):
+    """A steal share as a percentage for a table, "n/a" where unknown (None)."""
+    return "n/a" if share is None else f"{100 * share:.0f}%"
 
 
 class ServerClock:
@@ -702,19 +706,14 @@ def main():
                 print(f"  host steal during this table: {steal.text()} of the CPU time wanted")
             spin = spinning_against_sleeping(server, spinning, args.seconds)
             print(f"\ntwo in flight, server --threads {args.threads}, replies in shared memory: "
-                  f"both sides "
-                  f"sleeping while they wait (the default) and both spinning (server --spin-us "
-                  f"{args.server_spin_us}, client spin_us=1000), interleaved, median of "
+                  f"both sides sleeping while they wait (the default) and both spinning (server "
+                  f"--spin-us {args.server_spin_us}, client spin_us=1000), interleaved, median of "
                   f"{SPINNING_ROUNDS} cells each, with the median host steal of the cells:")
             print(f"  {'envs/request':>12} {'sleeping':>8} {'(steal)':>8} {'spinning':>16} "
                   f"{'(steal)':>8}")
-
-            def percent(share):
-                return "n/a" if share is None else f"{100 * share:.0f}%"
-
             for n, ((slept, slept_steal), (spun, spun_steal)) in spin.items():
-                print(f"  {n:>12} {slept / 1e6:7.2f}M {percent(slept_steal):>8} "
-                      f"{spun / 1e6:7.2f}M ({spun / slept:4.2f}x) {percent(spun_steal):>8}")
+                print(f"  {n:>12} {slept / 1e6:7.2f}M {steal_text(slept_steal):>8} "
+                      f"{spun / 1e6:7.2f}M ({spun / slept:4.2f}x) {steal_text(spun_steal):>8}")
         finally:
             for extra in servers.values():
                 if extra is not server:

@@ -19,7 +19,7 @@ import pathlib
 import numpy as np
 
 from atcsim import LocalServer
-from client_bench import StealClock, throughput
+from client_bench import StealClock, steal_text, throughput
 
 
 def compare(binaries, envs, threads, rounds, seconds, shared_memory):
@@ -70,7 +70,7 @@ def main():
         parser.error("--envs and --rounds must be at least 1 and --seconds above 0")
 
     cells, steal = compare((args.baseline, args.candidate), args.envs, threads, args.rounds,
-                    args.seconds, not args.socket)
+                           args.seconds, not args.socket)
     transport = "tcp loopback" if args.socket else "replies in shared memory"
     print(f"{args.envs} envs per request, two in flight, {transport}, {args.rounds} rounds of "
           f"{args.seconds:g} s cells, every server once per round (agent-steps/s, millions):")
@@ -84,7 +84,7 @@ def main():
         print(f"  --threads {t}: candidate / baseline {ratio:.2f}x (medians); faster in {wins} of "
               f"{args.rounds} rounds")
     print("  host steal per round (of the CPU time wanted, given to other guests): " +
-          " ".join("n/a" if share is None else f"{100 * share:.0f}%" for share in steal))
+          " ".join(steal_text(share) for share in steal))
 
 
 if __name__ == "__main__":
