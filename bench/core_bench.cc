@@ -124,6 +124,11 @@ EnvConfig PoolEnvConfig() {
   return c;
 }
 
+// Floats in one step's actions for every env of a pool of `num_envs` envs of `config`.
+size_t PoolActionCount(const EnvConfig& config, int num_envs) {
+  return static_cast<size_t>(num_envs) * config.scenario.num_aircraft * config.action_dim();
+}
+
 // Agent-steps per second of one pool of `num_envs` SA envs (M = 20, N = 4) stepped on one
 // thread, every env stepping (and autoresetting) in every call; *us_per_step gets the
 // microseconds per call. With cold_bytes > 0 that much other memory is written before each call,
@@ -141,8 +146,7 @@ double PoolAgentStepsPerSecond(int num_envs, double budget_s, size_t cold_bytes,
     return 0;
   }
   Rng rng(1);
-  const size_t per_step =
-      static_cast<size_t>(num_envs) * config.scenario.num_aircraft * config.action_dim();
+  const size_t per_step = PoolActionCount(config, num_envs);
   std::vector<float> actions(per_step * 8);
   for (float& a : actions) a = static_cast<float>(rng.Uniform(-1, 1));
   std::vector<unsigned char> other(cold_bytes);
@@ -185,8 +189,7 @@ bool PoolHeapPerEnv(int num_envs, double* created_bytes, double* stepped_bytes) 
   const EnvConfig c = PoolEnvConfig();
   ThreadPool threads(1);
   BatchResult out;
-  std::vector<float> actions(
-      static_cast<size_t>(num_envs) * c.scenario.num_aircraft * c.action_dim(), 0.0f);
+  std::vector<float> actions(PoolActionCount(c, num_envs), 0.0f);
   const size_t before = HeapInUse();
   std::unique_ptr<Pool> pool;
   if (!Pool::Create(c, num_envs, {}, /*base_seed=*/2, /*with_state=*/false, &pool).ok()) {

@@ -135,10 +135,11 @@ def test_core_speed_reads_the_env_rate_the_pool_rows_and_the_steal():
 
 
 def test_steal_clock_reads_this_machines_ticks():
-    if bench.StealClock.read() is None:
+    ticks = bench.StealClock.read()
+    if ticks is None:
         return  # no /proc/stat steal field here: the other tests cover the parse
-    steal, total = bench.StealClock.read()
-    assert 0 <= steal <= total
+    steal, busy = ticks
+    assert steal >= 0 and busy > 0  # counted since boot
     clock = bench.StealClock()
     deadline = time.monotonic() + 5
     while clock.share() is None and time.monotonic() < deadline:
