@@ -207,7 +207,8 @@ class Connection:
         response, frames = arrived
         self._outstanding.discard(request_id)
         if response.status.code:  # OK is 0
-            raise AtcsimError(pb.StatusCode.Name(response.status.code), response.status.message)
+            raise AtcsimError(pb.StatusCode.Name(response.status.code), response.status.message,
+                              response.status.field)
         body = response.WhichOneof("body")
         return (getattr(response, body) if body else None), frames
 

@@ -3,12 +3,15 @@
 
 class AtcsimError(Exception):
     """A request failed. ``code`` is the status name (e.g. ``"INVALID_ARGUMENT"``), ``message``
-    the server's explanation, which names the offending field and value."""
+    the server's explanation, which names the offending field and value, and ``field`` that field
+    alone (e.g. ``"make.num_envs"``; empty where the error is about no one field): decide on
+    ``code`` and ``field``, since the message's wording may change."""
 
-    def __init__(self, code: str, message: str):
+    def __init__(self, code: str, message: str, field: str = ""):
         super().__init__(f"{code}: {message}")
         self.code = code
         self.message = message
+        self.field = field
 
 
 class AtcsimTimeout(AtcsimError):

@@ -313,10 +313,12 @@ class RemotePool:
         try:
             made = connection.call("make", request)
         except AtcsimError as error:
-            if shared_memory is not None or not want_shared or "shared" not in error.message:
+            if (shared_memory is not None or not want_shared
+                    or error.field != "make.shared_memory_slots"
+                    or error.code not in ("RESOURCE_EXHAUSTED", "UNAVAILABLE")):
                 raise
             # Auto: a server that cannot give shared memory (its cap, a full /dev/shm) still
-            # serves the pool over the socket.
+            # serves the pool over the socket. A bad slot count is the caller's to fix.
             request.shared_memory_slots = 0
             made = connection.call("make", request)
         self.pool_id = made.pool_id

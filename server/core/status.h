@@ -32,6 +32,9 @@ class Status {
   Status() = default;
   // Constructs a status with the given code and message.
   Status(StatusCode code, std::string message) : code_(code), message_(std::move(message)) {}
+  // Constructs a status about one request or configuration field (see field()).
+  Status(StatusCode code, std::string message, std::string field)
+      : code_(code), message_(std::move(message)), field_(std::move(field)) {}
 
   // Returns an OK status.
   static Status Ok() { return Status(); }
@@ -42,20 +45,29 @@ class Status {
   StatusCode code() const { return code_; }
   // The message; empty when ok().
   const std::string& message() const { return message_; }
+  // The field the error is about, e.g. "make.num_envs"; empty when it is about no one field. A
+  // client reacts to it without parsing the message (atcsim.v1.Status.field).
+  const std::string& field() const { return field_; }
+  // This status, about `field` (an OK status stays OK and about nothing).
+  Status WithField(std::string field) const {
+    return ok() ? *this : Status(code_, message_, std::move(field));
+  }
   // "CODE: message", for logs.
   std::string ToString() const { return std::string(StatusCodeName(code_)) + ": " + message_; }
 
  private:
   StatusCode code_ = StatusCode::kOk;
   std::string message_;
+  std::string field_;
 };
 
-// Builds an INVALID_ARGUMENT status that names a field and its offending value.
+// Builds an INVALID_ARGUMENT status that names a field and its offending value, in the message
+// and as field().
 template <typename T>
 Status InvalidField(const std::string& field, const T& value, const std::string& why) {
   std::ostringstream os;
   os << field << "=" << value << ": " << why;
-  return Status(StatusCode::kInvalidArgument, os.str());
+  return Status(StatusCode::kInvalidArgument, os.str(), field);
 }
 
 inline const char* StatusCodeName(StatusCode code) {

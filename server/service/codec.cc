@@ -217,6 +217,7 @@ Status DecodeActions(const v1::Tensor& t, size_t envs, const EnvSpec& spec,
 void StatusToProto(const Status& status, v1::Status* out) {
   out->set_code(static_cast<v1::StatusCode>(status.code()));
   out->set_message(status.message());
+  out->set_field(status.field());
 }
 
 }  // namespace atcsim

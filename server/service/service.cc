@@ -157,7 +157,8 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
         request.request_id(),
         Status(StatusCode::kProtocol,
                "protocol_version=" + std::to_string(request.protocol_version()) +
-                   ": this server speaks version " + std::to_string(kProtocolVersion)));
+                   ": this server speaks version " + std::to_string(kProtocolVersion),
+               "protocol_version"));
   }
   if (unsent_reply_bytes > options_.max_unsent_reply_bytes &&
       (request.has_step() || request.has_reset())) {
@@ -202,26 +203,31 @@ Status Service::FindPool(const std::string& client, uint64_t pool_id, PoolEntry*
 
 Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req, double now_s,
                            v1::MakeResponse* out) {
-  if (!req.has_config()) return Status(StatusCode::kInvalidArgument, "make.config is missing");
+  if (!req.has_config()) {
+    return Status(StatusCode::kInvalidArgument, "make.config is missing", "make.config");
+  }
   EnvConfig config;
   ATCSIM_RETURN_IF_ERROR(EnvConfigFromProto(req.config(), &config));
   if (req.num_envs() < 1) return InvalidField("make.num_envs", req.num_envs(), "must be >= 1");
   if (req.num_envs() > options_.max_envs_per_pool) {
     return Status(StatusCode::kResourceExhausted,
                   "make.num_envs=" + std::to_string(req.num_envs()) + ": over the cap of " +
-                      std::to_string(options_.max_envs_per_pool) + " envs per pool");
+                      std::to_string(options_.max_envs_per_pool) + " envs per pool",
+                  "make.num_envs");
   }
   const uint32_t aircraft = config.scenario.num_aircraft;
   if (aircraft > options_.max_aircraft) {
     return Status(StatusCode::kResourceExhausted,
                   "config.num_aircraft=" + std::to_string(aircraft) + ": over the cap of " +
-                      std::to_string(options_.max_aircraft));
+                      std::to_string(options_.max_aircraft),
+                  "config.num_aircraft");
   }
   if (total_envs_ + req.num_envs() > options_.max_total_envs ||
       total_aircraft_ + uint64_t{req.num_envs()} * aircraft > options_.max_total_aircraft) {
     return Status(StatusCode::kResourceExhausted,
                   "make.num_envs=" + std::to_string(req.num_envs()) +
-                      ": the server is at its cap of envs or aircraft in all pools");
+                      ": the server is at its cap of envs or aircraft in all pools",
+                  "make.num_envs");
   }
   uint32_t owned = 0;
   for (const auto& [id, entry] : pools_) owned += entry.owner == client;
@@ -250,9 +256,12 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
                     "make.shared_memory_slots=" + std::to_string(req.shared_memory_slots()) + ": " +
                         std::to_string(bytes) + " bytes of shared memory would pass the cap of " +
                         std::to_string(options_.max_shared_memory_bytes) +
-                        " over all pools (--max-shared-memory-bytes)");
+                        " over all pools (--max-shared-memory-bytes)",
+                    "make.shared_memory_slots");
     }
-    ATCSIM_RETURN_IF_ERROR(SharedMemory::Create(options_.shared_memory_prefix, bytes, &shared));
+    // About the slots too: a client that asked for them by default makes the pool without.
+    ATCSIM_RETURN_IF_ERROR(SharedMemory::Create(options_.shared_memory_prefix, bytes, &shared)
+                               .WithField("make.shared_memory_slots"));
   }
   const uint64_t id = next_pool_id_++;
   out->set_pool_id(id);

@@ -55,11 +55,15 @@ def raw_response(conn, payload):
     return conn.recv_raw()
 
 
-def expect_error(fn, code, fragment):
+def expect_error(fn, code, fragment, field=None):
+    """``fn`` raises ``code`` with ``fragment`` in its message, and, given ``field``, names that
+    field in the status (AtcsimError.field)."""
     with pytest.raises(atcsim.AtcsimError) as err:
         fn()
     assert err.value.code == code
     assert fragment in err.value.message, err.value.message
+    if field is not None:
+        assert err.value.field == field, err.value.field
 
 
 def test_garbage_bytes(conn):
@@ -84,6 +88,7 @@ def test_wrong_protocol_version(conn):
     req.stats.SetInParent()
     resp = raw_response(conn, req.SerializeToString())
     assert resp.status.code == pb.PROTOCOL and "protocol_version=2" in resp.status.message
+    assert resp.status.field == "protocol_version"
     still_works(conn, pool, 0)
 
 
@@ -101,10 +106,11 @@ def test_unknown_pool_and_env_ids(conn):
 def test_wrong_shape_and_dtype(conn):
     pool = make_pool(conn)
     expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 1)))),
-                 "INVALID_ARGUMENT", "actions.shape=[2,5,1]")
+                 "INVALID_ARGUMENT", "actions.shape=[2,5,1]", field="actions.shape")
     req = step_request(pool, np.zeros((2, 5, 2)))
     req.actions.dtype = pb.FLOAT64
-    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.dtype=FLOAT64")
+    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.dtype=FLOAT64",
+                 field="actions.dtype")
     req = step_request(pool, np.zeros((2, 5, 2)))
     req.actions.data = req.actions.data[:-4]
     expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.data.size")
@@ -133,10 +139,10 @@ def test_over_the_caps(conn):
     pool = make_pool(conn)
     expect_error(lambda: conn.call("make", pb.MakeRequest(
         config=pb.EnvConfig(env="SA", num_aircraft=5), num_envs=9)), "RESOURCE_EXHAUSTED",
-        "num_envs=9")
+        "num_envs=9", field="make.num_envs")
     expect_error(lambda: conn.call("make", pb.MakeRequest(
         config=pb.EnvConfig(env="SA", num_aircraft=60), num_envs=1)), "RESOURCE_EXHAUSTED",
-        "num_aircraft=60")
+        "num_aircraft=60", field="config.num_aircraft")
     still_works(conn, pool, 0)
 
 

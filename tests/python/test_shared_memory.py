@@ -147,11 +147,28 @@ def test_a_server_without_room_serves_the_socket_unless_shared_memory_is_require
         atcsim.vector_env("SA", 2, endpoint=server.endpoint, shared_memory=True)
     assert refused.value.code == "RESOURCE_EXHAUSTED"
     assert "--max-shared-memory-bytes" in refused.value.message
+    assert refused.value.field == "make.shared_memory_slots"  # what the default falls back on
     env = atcsim.vector_env("SA", 2, endpoint=server.endpoint)  # the default falls back
     assert env._pool.shared_slots is None
     obs, _ = env.reset(seed=1)
     assert obs.shape[0] == 2
     env.close()
+
+
+def test_a_bad_slot_count_is_an_error_even_by_default(server):
+    """The default falls back to the socket only where the server has no shared memory to give,
+    told by the status's field and code; a slot count it refuses is the caller's to fix, though
+    its message names shared memory too."""
+    conn = Connection(server.endpoint)
+    with pytest.raises(atcsim.AtcsimError) as refused:
+        RemotePool(conn, "SA", 2, shared_memory_slots=65)
+    assert refused.value.code == "INVALID_ARGUMENT"
+    assert refused.value.field == "make.shared_memory_slots"
+    assert "make.shared_memory_slots=65" in refused.value.message
+    pool = RemotePool(conn, "SA", 2, shared_memory_slots=64)  # the connection still serves
+    assert pool.shared_slots is not None and pool.shared_slots.slots == 64
+    pool.close()
+    conn.close()
 
 
 def test_slots_that_cannot_be_mapped_are_an_error_when_required(server, monkeypatch):

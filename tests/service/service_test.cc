@@ -448,6 +448,7 @@ TEST_CASE("Shared memory over the slot or byte caps is refused and makes no pool
     const v1::Response refused = Call(&service, make);
     CHECK(refused.status().code() == v1::INVALID_ARGUMENT);
     CHECK_THAT(refused.status().message(), Catch::Contains("make.shared_memory_slots=65"));
+    CHECK(refused.status().field() == "make.shared_memory_slots");
     CHECK(service.num_pools() == 0);
   }
   SECTION("past the bytes cap, until a pool that holds shared memory closes") {
@@ -456,6 +457,8 @@ TEST_CASE("Shared memory over the slot or byte caps is refused and makes no pool
     const v1::Response second = Call(&service, make);
     CHECK(second.status().code() == v1::RESOURCE_EXHAUSTED);
     CHECK_THAT(second.status().message(), Catch::Contains("--max-shared-memory-bytes"));
+    // What a client that asked for slots by default retries without them on.
+    CHECK(second.status().field() == "make.shared_memory_slots");
     CHECK(service.num_pools() == 1);
     CHECK(NameExists(first.make().shared_memory().name()));
     v1::Request close = NewRequest();
@@ -584,8 +587,13 @@ TEST_CASE("Bad requests get an error naming the problem and change nothing") {
     v1::Response resp = Call(&service, r);
     CHECK(resp.status().code() == v1::PROTOCOL);
     CHECK_THAT(resp.status().message(), Catch::Contains("protocol_version=7"));
+    CHECK(resp.status().field() == "protocol_version");
   }
-  SECTION("no body") { CHECK(Call(&service, NewRequest()).status().code() == v1::PROTOCOL); }
+  SECTION("no body") {
+    const v1::Response resp = Call(&service, NewRequest());
+    CHECK(resp.status().code() == v1::PROTOCOL);
+    CHECK(resp.status().field().empty());  // about no one field
+  }
   SECTION("unknown pool and another client's pool") {
     v1::Request r = NewRequest();
     r.mutable_reset()->set_pool_id(999);
@@ -605,7 +613,9 @@ TEST_CASE("Bad requests get an error naming the problem and change nothing") {
     v1::Request r = NewRequest();
     r.mutable_step()->set_pool_id(pool);
     SetActions(r.mutable_step()->mutable_actions(), 2, 5, 1, 0.0f);
-    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("actions.shape"));
+    const v1::Response shape = Call(&service, r);
+    CHECK_THAT(shape.status().message(), Catch::Contains("actions.shape"));
+    CHECK(shape.status().field() == "actions.shape");
     SetActions(r.mutable_step()->mutable_actions(), 2, 5, 2, 0.0f);
     r.mutable_step()->mutable_actions()->set_dtype(v1::UINT8);
     CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("actions.dtype"));
@@ -615,8 +625,12 @@ TEST_CASE("Bad requests get an error naming the problem and change nothing") {
     CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("within [-1, 1]"));
   }
   SECTION("over the caps") {
-    CHECK(Call(&service, MakeRequest("SA", 5, 9)).status().code() == v1::RESOURCE_EXHAUSTED);
-    CHECK(Call(&service, MakeRequest("SA", 31, 1)).status().code() == v1::RESOURCE_EXHAUSTED);
+    const v1::Response envs = Call(&service, MakeRequest("SA", 5, 9));
+    CHECK(envs.status().code() == v1::RESOURCE_EXHAUSTED);
+    CHECK(envs.status().field() == "make.num_envs");
+    const v1::Response aircraft = Call(&service, MakeRequest("SA", 31, 1));
+    CHECK(aircraft.status().code() == v1::RESOURCE_EXHAUSTED);
+    CHECK(aircraft.status().field() == "config.num_aircraft");
     std::string big(5000, 'x');
     v1::Response resp;
     REQUIRE(resp.ParseFromString(service.Handle("client-a", big.data(), big.size(), 0)));
@@ -624,7 +638,9 @@ TEST_CASE("Bad requests get an error naming the problem and change nothing") {
   }
   SECTION("invalid configs") {
     v1::Request r = MakeRequest("SA", 1, 1);
-    CHECK_THAT(Call(&service, r).status().message(), Catch::Contains("scenario.num_aircraft=1"));
+    const v1::Response config = Call(&service, r);
+    CHECK_THAT(config.status().message(), Catch::Contains("scenario.num_aircraft=1"));
+    CHECK(config.status().field() == "scenario.num_aircraft");  // InvalidField names it
     r = MakeRequest("ZZ", 5, 1);
     CHECK(Call(&service, r).status().code() == v1::NOT_FOUND);
   }

@@ -1,0 +1,35 @@
+#include "server/core/status.h"
+
+#include <catch2/catch.hpp>
+
+namespace atcsim {
+namespace {
+
+TEST_CASE("InvalidField names the field in the message and as field()") {
+  const Status status = InvalidField("make.num_envs", 0, "must be >= 1");
+  CHECK(status.code() == StatusCode::kInvalidArgument);
+  CHECK(status.message() == "make.num_envs=0: must be >= 1");
+  CHECK(status.field() == "make.num_envs");
+  CHECK(status.ToString() == "INVALID_ARGUMENT: make.num_envs=0: must be >= 1");
+}
+
+TEST_CASE("A status is about no field unless it is given one") {
+  const Status plain(StatusCode::kUnavailable, "no room in /dev/shm");
+  CHECK(plain.field().empty());
+  SECTION("WithField keeps the code and message and sets the field") {
+    const Status about = plain.WithField("make.shared_memory_slots");
+    CHECK(about.code() == StatusCode::kUnavailable);
+    CHECK(about.message() == "no room in /dev/shm");
+    CHECK(about.field() == "make.shared_memory_slots");
+    CHECK(plain.field().empty());  // a copy: the original is unchanged
+  }
+  SECTION("an OK status stays OK and about nothing") {
+    const Status ok = Status::Ok().WithField("make.shared_memory_slots");
+    CHECK(ok.ok());
+    CHECK(ok.field().empty());
+    CHECK(ok.message().empty());
+  }
+}
+
+}  // namespace
+}  // namespace atcsim
