@@ -61,13 +61,21 @@ class Status {
   std::string field_;
 };
 
+// Builds an error status about `field` with the message "field=value: why", so that the message
+// and field() name the same field.
+template <typename T>
+Status FieldError(StatusCode code, const std::string& field, const T& value,
+                  const std::string& why) {
+  std::ostringstream os;
+  os << field << "=" << value << ": " << why;
+  return Status(code, os.str(), field);
+}
+
 // Builds an INVALID_ARGUMENT status that names a field and its offending value, in the message
 // and as field().
 template <typename T>
 Status InvalidField(const std::string& field, const T& value, const std::string& why) {
-  std::ostringstream os;
-  os << field << "=" << value << ": " << why;
-  return Status(StatusCode::kInvalidArgument, os.str(), field);
+  return FieldError(StatusCode::kInvalidArgument, field, value, why);
 }
 
 inline const char* StatusCodeName(StatusCode code) {

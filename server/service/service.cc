@@ -155,10 +155,8 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
   if (request.protocol_version() != kProtocolVersion) {
     return ErrorResponse(
         request.request_id(),
-        Status(StatusCode::kProtocol,
-               "protocol_version=" + std::to_string(request.protocol_version()) +
-                   ": this server speaks version " + std::to_string(kProtocolVersion),
-               "protocol_version"));
+        FieldError(StatusCode::kProtocol, "protocol_version", request.protocol_version(),
+                   "this server speaks version " + std::to_string(kProtocolVersion)));
   }
   if (unsent_reply_bytes > options_.max_unsent_reply_bytes &&
       (request.has_step() || request.has_reset())) {
@@ -210,24 +208,19 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   ATCSIM_RETURN_IF_ERROR(EnvConfigFromProto(req.config(), &config));
   if (req.num_envs() < 1) return InvalidField("make.num_envs", req.num_envs(), "must be >= 1");
   if (req.num_envs() > options_.max_envs_per_pool) {
-    return Status(StatusCode::kResourceExhausted,
-                  "make.num_envs=" + std::to_string(req.num_envs()) + ": over the cap of " +
-                      std::to_string(options_.max_envs_per_pool) + " envs per pool",
-                  "make.num_envs");
+    return FieldError(
+        StatusCode::kResourceExhausted, "make.num_envs", req.num_envs(),
+        "over the cap of " + std::to_string(options_.max_envs_per_pool) + " envs per pool");
   }
   const uint32_t aircraft = config.scenario.num_aircraft;
   if (aircraft > options_.max_aircraft) {
-    return Status(StatusCode::kResourceExhausted,
-                  "config.num_aircraft=" + std::to_string(aircraft) + ": over the cap of " +
-                      std::to_string(options_.max_aircraft),
-                  "config.num_aircraft");
+    return FieldError(StatusCode::kResourceExhausted, "config.num_aircraft", aircraft,
+                      "over the cap of " + std::to_string(options_.max_aircraft));
   }
   if (total_envs_ + req.num_envs() > options_.max_total_envs ||
       total_aircraft_ + uint64_t{req.num_envs()} * aircraft > options_.max_total_aircraft) {
-    return Status(StatusCode::kResourceExhausted,
-                  "make.num_envs=" + std::to_string(req.num_envs()) +
-                      ": the server is at its cap of envs or aircraft in all pools",
-                  "make.num_envs");
+    return FieldError(StatusCode::kResourceExhausted, "make.num_envs", req.num_envs(),
+                      "the server is at its cap of envs or aircraft in all pools");
   }
   uint32_t owned = 0;
   for (const auto& [id, entry] : pools_) owned += entry.owner == client;
@@ -252,12 +245,11 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
         (MaxPackedBlobBytes(pool->spec(), req.num_envs(), req.with_state()) + 63) / 64 * 64;
     const uint64_t bytes = uint64_t{req.shared_memory_slots()} * slot_bytes;
     if (total_shared_bytes_ + bytes > options_.max_shared_memory_bytes) {
-      return Status(StatusCode::kResourceExhausted,
-                    "make.shared_memory_slots=" + std::to_string(req.shared_memory_slots()) + ": " +
+      return FieldError(StatusCode::kResourceExhausted, "make.shared_memory_slots",
+                        req.shared_memory_slots(),
                         std::to_string(bytes) + " bytes of shared memory would pass the cap of " +
-                        std::to_string(options_.max_shared_memory_bytes) +
-                        " over all pools (--max-shared-memory-bytes)",
-                    "make.shared_memory_slots");
+                            std::to_string(options_.max_shared_memory_bytes) +
+                            " over all pools (--max-shared-memory-bytes)");
     }
     // About the slots too: a client that asked for them by default makes the pool without.
     ATCSIM_RETURN_IF_ERROR(SharedMemory::Create(options_.shared_memory_prefix, bytes, &shared)

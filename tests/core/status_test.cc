@@ -13,6 +13,14 @@ TEST_CASE("InvalidField names the field in the message and as field()") {
   CHECK(status.ToString() == "INVALID_ARGUMENT: make.num_envs=0: must be >= 1");
 }
 
+TEST_CASE("FieldError writes InvalidField's message with any code") {
+  const Status status = FieldError(StatusCode::kResourceExhausted, "make.num_envs", 9u,
+                                   "over the cap of 8 envs per pool");
+  CHECK(status.code() == StatusCode::kResourceExhausted);
+  CHECK(status.message() == "make.num_envs=9: over the cap of 8 envs per pool");
+  CHECK(status.field() == "make.num_envs");
+}
+
 TEST_CASE("A status is about no field unless it is given one") {
   const Status plain(StatusCode::kUnavailable, "no room in /dev/shm");
   CHECK(plain.field().empty());
