@@ -95,13 +95,12 @@ Status GenerateScenario(const ScenarioConfig& c, uint64_t seed, Scenario* out) {
       }
     }
     if (!placed) {
-      return Status(StatusCode::kUnavailable,
-                    "scenario.num_aircraft=" + std::to_string(c.num_aircraft) +
-                        ": could not place aircraft " + std::to_string(i) + " at least " +
-                        std::to_string(c.min_start_separation_nm) + " NM from the others in " +
-                        std::to_string(c.max_tries_per_aircraft) +
-                        " tries; enlarge scenario.sector_size_nm, lower "
-                        "scenario.min_start_separation_nm or use fewer aircraft");
+      return FieldError(StatusCode::kUnavailable, "scenario.num_aircraft", c.num_aircraft,
+                        "could not place aircraft " + std::to_string(i) + " at least " +
+                            std::to_string(c.min_start_separation_nm) + " NM from the others in " +
+                            std::to_string(c.max_tries_per_aircraft) +
+                            " tries; enlarge scenario.sector_size_nm, lower "
+                            "scenario.min_start_separation_nm or use fewer aircraft");
     }
     PointOnPerimeter(c.sector_size_nm, rng.NextUnit(), &a.exit_x, &a.exit_y);
     a.speed_kt = rng.Uniform(c.speed_min_kt, c.speed_max_kt);

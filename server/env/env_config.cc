@@ -92,7 +92,13 @@ Status SetConfigParam(const std::string& name, double value, EnvConfig* c) {
     }
     return Status::Ok();
   }
-  return Status(StatusCode::kNotFound, "params." + name + ": unknown config field");
+  // Listed in resolved_params beside the parameters, but set by the config's own fields.
+  if (name == "scenario.num_aircraft" || name == "num_neighbours") {
+    return FieldError(StatusCode::kInvalidArgument, "params." + name, value,
+                      name == "num_neighbours" ? "set it with the config's num_neighbours"
+                                               : "set it with the config's num_aircraft");
+  }
+  return FieldError(StatusCode::kNotFound, "params." + name, value, "unknown config field");
 }
 
 std::vector<std::pair<std::string, double>> ListConfigParams(const EnvConfig& c) {
@@ -149,8 +155,8 @@ Status MakeEnvConfig(const std::string& name, EnvConfig* out) {
     c.reward.drift = 0;
     c.reward.turn_size = 0;
   } else {
-    return Status(StatusCode::kNotFound,
-                  "env name=" + name + ": unknown environment; known: SA, PA, PL5, PL20, RE");
+    return FieldError(StatusCode::kNotFound, "env", name,
+                      "unknown environment; known: SA, PA, PL5, PL20, RE");
   }
   *out = c;
   return Status::Ok();

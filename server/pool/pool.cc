@@ -51,9 +51,8 @@ Status Pool::ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32
   for (size_t b = 0; b < env_ids.size(); ++b) {
     const uint32_t id = env_ids[b];
     if (id >= static_cast<uint32_t>(num_envs())) {
-      return Status(StatusCode::kNotFound,
-                    "env_ids[" + std::to_string(b) + "]=" + std::to_string(id) +
-                        ": the pool has envs 0.." + std::to_string(num_envs() - 1));
+      return FieldError(StatusCode::kNotFound, "env_ids[" + std::to_string(b) + "]", id,
+                        "the pool has envs 0.." + std::to_string(num_envs() - 1));
     }
     if (seen[id]) {
       return InvalidField("env_ids[" + std::to_string(b) + "]", id, "appears twice");

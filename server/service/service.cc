@@ -193,7 +193,7 @@ Status Service::FindPool(const std::string& client, uint64_t pool_id, PoolEntry*
   auto it = pools_.find(pool_id);
   // Another client's pool is reported as unknown: pools are private to the client that made them.
   if (it == pools_.end() || it->second.owner != client) {
-    return Status(StatusCode::kNotFound, "pool_id=" + std::to_string(pool_id) + ": no such pool");
+    return FieldError(StatusCode::kNotFound, "pool_id", pool_id, "no such pool");
   }
   *entry = &it->second;
   return Status::Ok();
@@ -214,7 +214,7 @@ Status Service::HandleMake(const std::string& client, const v1::MakeRequest& req
   }
   const uint32_t aircraft = config.scenario.num_aircraft;
   if (aircraft > options_.max_aircraft) {
-    return FieldError(StatusCode::kResourceExhausted, "config.num_aircraft", aircraft,
+    return FieldError(StatusCode::kResourceExhausted, "scenario.num_aircraft", aircraft,
                       "over the cap of " + std::to_string(options_.max_aircraft));
   }
   if (total_envs_ + req.num_envs() > options_.max_total_envs ||

@@ -85,6 +85,7 @@ TEST_CASE("A density the generator cannot meet fails with a clear error") {
   Status st = GenerateScenario(c, 1, &s);
   CHECK(st.code() == StatusCode::kUnavailable);
   CHECK_THAT(st.message(), Catch::Contains("scenario.num_aircraft=200"));
+  CHECK(st.field() == "scenario.num_aircraft");
   CHECK(s.aircraft.empty());
 }
 

@@ -40,6 +40,7 @@ TEST_CASE("Unknown env names are refused with the known list") {
   CHECK(s.code() == StatusCode::kNotFound);
   CHECK_THAT(s.message(), Catch::Contains("XY"));
   CHECK_THAT(s.message(), Catch::Contains("PL20"));
+  CHECK(s.field() == "env");
 }
 
 TEST_CASE("Invalid env configs name the field and the value") {
@@ -129,6 +130,12 @@ TEST_CASE("Config fields are settable and listable by name") {
   Status s = SetConfigParam("reward.bogus", 1, &c);
   CHECK(s.code() == StatusCode::kNotFound);
   CHECK_THAT(s.message(), Catch::Contains("reward.bogus"));
+  CHECK(s.field() == "params.reward.bogus");
+  // resolved_params lists these two, but the config's own fields set them.
+  const Status typed = SetConfigParam("num_neighbours", 8, &c);
+  CHECK(typed.code() == StatusCode::kInvalidArgument);
+  CHECK(typed.message() == "params.num_neighbours=8: set it with the config's num_neighbours");
+  CHECK(SetConfigParam("scenario.num_aircraft", 20, &c).field() == "params.scenario.num_aircraft");
   bool seen = false;
   for (const auto& [name, value] : ListConfigParams(c)) {
     if (name == "reward.drift") {

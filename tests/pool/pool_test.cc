@@ -118,8 +118,13 @@ TEST_CASE("Pool calls are all-or-nothing") {
     for (int e = 0; e < 4; ++e) CHECK(pool->env(e).metrics().steps == 0);
   }
   SECTION("unknown and duplicate ids") {
-    CHECK(pool->Step({0, 9}, a.data(), 20, &tp, &r).code() == StatusCode::kNotFound);
-    CHECK_THAT(pool->Step({1, 1}, a.data(), 20, &tp, &r).message(), Catch::Contains("twice"));
+    const Status unknown = pool->Step({0, 9}, a.data(), 20, &tp, &r);
+    CHECK(unknown.code() == StatusCode::kNotFound);
+    CHECK(unknown.message() == "env_ids[1]=9: the pool has envs 0..3");
+    CHECK(unknown.field() == "env_ids[1]");
+    const Status twice = pool->Step({1, 1}, a.data(), 20, &tp, &r);
+    CHECK_THAT(twice.message(), Catch::Contains("twice"));
+    CHECK(twice.field() == "env_ids[1]");
   }
   SECTION("wrong action count") {
     CHECK_THAT(pool->Step({}, a.data(), 7, &tp, &r).message(), Catch::Contains("actions.size=7"));

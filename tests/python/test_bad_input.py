@@ -95,11 +95,11 @@ def test_wrong_protocol_version(conn):
 def test_unknown_pool_and_env_ids(conn):
     pool = make_pool(conn)
     expect_error(lambda: conn.call("reset", pb.ResetRequest(pool_id=12345)), "NOT_FOUND",
-                 "pool_id=12345")
+                 "pool_id=12345", field="pool_id")
     expect_error(lambda: conn.call("step", step_request(pool, np.zeros((1, 5, 2)), [7])),
-                 "NOT_FOUND", "env_ids[0]=7")
+                 "NOT_FOUND", "env_ids[0]=7", field="env_ids[0]")
     expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 2)), [1, 1])),
-                 "INVALID_ARGUMENT", "twice")
+                 "INVALID_ARGUMENT", "twice", field="env_ids[1]")
     still_works(conn, pool, 0)
 
 
@@ -142,25 +142,32 @@ def test_over_the_caps(conn):
         "num_envs=9", field="make.num_envs")
     expect_error(lambda: conn.call("make", pb.MakeRequest(
         config=pb.EnvConfig(env="SA", num_aircraft=60), num_envs=1)), "RESOURCE_EXHAUSTED",
-        "num_aircraft=60", field="config.num_aircraft")
+        "num_aircraft=60", field="scenario.num_aircraft")
     still_works(conn, pool, 0)
 
 
 def test_invalid_configs(conn):
     pool = make_pool(conn)
-    cases = [(pb.EnvConfig(env="XX"), "NOT_FOUND", "XX"),
-             (pb.EnvConfig(env="SA", num_aircraft=1), "INVALID_ARGUMENT", "num_aircraft=1"),
-             (pb.EnvConfig(env="SA", num_neighbours=0), "INVALID_ARGUMENT", "num_neighbours=0"),
-             (pb.EnvConfig(env="SA", termination="maybe"), "INVALID_ARGUMENT", "maybe"),
+    # A config parameter's error names it as EnvSpec.resolved_params does, however it was given.
+    cases = [(pb.EnvConfig(env="XX"), "NOT_FOUND", "XX", "env"),
+             (pb.EnvConfig(env="SA", num_aircraft=1), "INVALID_ARGUMENT", "num_aircraft=1",
+              "scenario.num_aircraft"),
+             (pb.EnvConfig(env="SA", params={"scenario.num_aircraft": 20}), "INVALID_ARGUMENT",
+              "set it with the config's num_aircraft", "params.scenario.num_aircraft"),
+             (pb.EnvConfig(env="SA", num_neighbours=0), "INVALID_ARGUMENT", "num_neighbours=0",
+              "num_neighbours"),
+             (pb.EnvConfig(env="SA", termination="maybe"), "INVALID_ARGUMENT", "maybe",
+              "termination"),
              (pb.EnvConfig(env="SA", params={"reward.drift": float("nan")}), "INVALID_ARGUMENT",
-              "reward.drift=nan"),
-             (pb.EnvConfig(env="SA", params={"warp_speed": 9}), "NOT_FOUND", "warp_speed"),
+              "reward.drift=nan", "reward.drift"),
+             (pb.EnvConfig(env="SA", params={"warp_speed": 9}), "NOT_FOUND", "warp_speed",
+              "params.warp_speed"),
              (pb.EnvConfig(env="SA", num_aircraft=20,
                           params={"scenario.min_start_separation_nm": 30}),
-              "UNAVAILABLE", "could not place")]
-    for config, code, fragment in cases:
+              "UNAVAILABLE", "could not place", "scenario.num_aircraft")]
+    for config, code, fragment, field in cases:
         expect_error(lambda: conn.call("make", pb.MakeRequest(config=config, num_envs=1)), code,
-                     fragment)
+                     fragment, field=field)
     stats = conn.call("stats", pb.StatsRequest())
     assert stats.pools == 1
     still_works(conn, pool, 0)

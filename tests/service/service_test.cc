@@ -630,7 +630,7 @@ TEST_CASE("Bad requests get an error naming the problem and change nothing") {
     CHECK(envs.status().field() == "make.num_envs");
     const v1::Response aircraft = Call(&service, MakeRequest("SA", 31, 1));
     CHECK(aircraft.status().code() == v1::RESOURCE_EXHAUSTED);
-    CHECK(aircraft.status().field() == "config.num_aircraft");
+    CHECK(aircraft.status().field() == "scenario.num_aircraft");
     std::string big(5000, 'x');
     v1::Response resp;
     REQUIRE(resp.ParseFromString(service.Handle("client-a", big.data(), big.size(), 0)));
