@@ -127,7 +127,7 @@ if(ATCSIM_BUILD_TESTS)
       core/det_math_test core/rng_test core/scenario_test core/simulator_test core/status_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
       env/env_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/cached_pid_test service/codec_test service/log_test
-      service/service_test service/shared_memory_test service/server_test)
+      service/service_test service/shared_memory_test service/server_test tools/flags_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)
     target_link_libraries(${target} PRIVATE atcsim_service atcsim_test_main)
@@ -135,6 +135,8 @@ if(ATCSIM_BUILD_TESTS)
   endforeach()
   # The server's getpid (server/service/cached_pid.h) replaces libc's only where it is linked.
   target_sources(service_cached_pid_test PRIVATE server/service/cached_pid.cc)
+  # The tools' flag parser is compiled into each tool, not into a library.
+  target_sources(tools_flags_test PRIVATE server/tools/flags.cc)
   # ...and the server's is the one its libraries bind to: defined in its dynamic symbol table.
   add_test(NAME server_exports_cached_getpid
            COMMAND sh -c "nm -D --defined-only \"$1\" | grep -qw getpid" sh
@@ -142,7 +144,7 @@ if(ATCSIM_BUILD_TESTS)
 endif()
 
 if(ATCSIM_BUILD_BENCH)
-  add_executable(atcsim-bench-core bench/core_bench.cc)
+  add_executable(atcsim-bench-core bench/core_bench.cc server/tools/flags.cc)
   target_link_libraries(atcsim-bench-core PRIVATE atcsim_pool)
   if(ATCSIM_BUILD_TESTS)
     # The benchmark's own code paths (every env, the pool table) run and exit 0, which they do

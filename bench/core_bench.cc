@@ -13,6 +13,7 @@
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
 //                          [--pool-envs 1,16,64,256 | none] [--cold-kb 0]
+// (--help lists them; a bad or unknown flag exits 2 naming it, before anything runs.)
 #include <malloc.h>
 
 #include <algorithm>
@@ -27,6 +28,7 @@
 #include "server/env/env.h"
 #include "server/pool/pool.h"
 #include "server/pool/thread_pool.h"
+#include "server/tools/flags.h"
 #include "server/tools/run_episode.h"
 
 namespace atcsim {
@@ -235,41 +237,80 @@ std::vector<std::string> SplitList(const std::string& text) {
   return out;
 }
 
-int Main(int argc, char** argv) {
-  double budget = 0.3;
-  int repeats = 3;
-  std::vector<std::string> envs = EnvNames();
-  std::vector<int> counts = {10, 15, 20, 100, 1000};
-  std::vector<int> neighbours = {2, 4, 8, 12};
-  std::vector<int> pool_envs = {1, 16, 64, 256};
-  long cold_kb = 0;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--seconds")) {
-      budget = std::atof(argv[i + 1]);
-    } else if (!std::strcmp(argv[i], "--repeats")) {
-      repeats = std::max(1, std::atoi(argv[i + 1]));
-    } else if (!std::strcmp(argv[i], "--envs")) {
-      envs = SplitList(argv[i + 1]);
-    } else if (!std::strcmp(argv[i], "--neighbours")) {
-      neighbours.clear();
-      for (const std::string& v : SplitList(argv[i + 1]))
-        neighbours.push_back(std::atoi(v.c_str()));
-    } else if (!std::strcmp(argv[i], "--pool-envs")) {
-      pool_envs.clear();
-      if (std::strcmp(argv[i + 1], "none")) {
-        for (const std::string& v : SplitList(argv[i + 1]))
-          pool_envs.push_back(std::atoi(v.c_str()));
-      }
-    } else if (!std::strcmp(argv[i], "--cold-kb")) {
-      cold_kb = std::max(0L, std::atol(argv[i + 1]));
-    } else if (!std::strcmp(argv[i], "--aircraft")) {
-      counts.clear();
-      for (const std::string& v : SplitList(argv[i + 1])) counts.push_back(std::atoi(v.c_str()));
-    } else {
-      std::fprintf(stderr, "unknown flag %s\n", argv[i]);
-      return 2;
+// Parses a flag of comma-separated positive integers into *out; false with *error naming it.
+bool PositiveIntList(const Flags& flags, const std::string& name, std::vector<int>* out,
+                     std::string* error) {
+  std::vector<long long> values;
+  Status s = flags.GetIntList(name, &values);
+  for (long long v : values) {
+    if (s.ok() && (v < 1 || v > 1000000)) {
+      s = InvalidField("--" + name, flags.Get(name), "must be integers in [1, 1000000]");
     }
   }
+  if (!s.ok()) {
+    *error = s.message();
+    return false;
+  }
+  out->assign(values.begin(), values.end());
+  return true;
+}
+
+int Main(int argc, char** argv) {
+  Flags flags(
+      "atcsim-bench-core: single-thread agent-steps per second of every env against a naive\n"
+      "kinematics floor, then the pool's batched step (SA, M = 20, N = 4) and the host's steal.\n"
+      "Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...] ...");
+  flags.Define("seconds", "0.3", "length of one timed cell");
+  flags.Define("repeats", "3", "cells per figure; the best is printed");
+  std::string all_envs;
+  for (const std::string& name : EnvNames()) all_envs += (all_envs.empty() ? "" : ",") + name;
+  flags.Define("envs", all_envs, "comma-separated env names");
+  flags.Define("aircraft", "10,15,20,100,1000", "comma-separated aircraft counts M");
+  flags.Define("neighbours", "2,4,8,12", "comma-separated neighbour counts N");
+  flags.Define("pool-envs", "1,16,64,256", "batch sizes of the pool rows, or none");
+  flags.Define("cold-kb", "0", "KB of other memory written before each pool step (0: none)");
+  std::string error;
+  if (!flags.Parse(argc, argv, &error)) {
+    std::fprintf(stderr, "atcsim-bench-core: %s\n", error.c_str());
+    return 2;
+  }
+  if (flags.help_requested()) {
+    std::printf("%s", flags.Help().c_str());
+    return 0;
+  }
+  double budget = 0;
+  long long repeats_flag = 0, cold_kb = 0;
+  std::vector<int> counts, neighbours, pool_envs;
+  const std::vector<std::string> envs = SplitList(flags.Get("envs"));
+  Status s = flags.GetDouble("seconds", &budget);
+  if (s.ok() && !(budget > 0 && budget <= 3600)) {
+    s = InvalidField("--seconds", flags.Get("seconds"), "must be in (0, 3600]");
+  }
+  if (s.ok()) s = flags.GetInt("repeats", &repeats_flag);
+  if (s.ok() && (repeats_flag < 1 || repeats_flag > 1000)) {
+    s = InvalidField("--repeats", repeats_flag, "must be in [1, 1000]");
+  }
+  if (s.ok()) s = flags.GetInt("cold-kb", &cold_kb);
+  if (s.ok() && (cold_kb < 0 || cold_kb > (1LL << 22))) {
+    s = InvalidField("--cold-kb", cold_kb, "must be in [0, 4194304]");
+  }
+  for (const std::string& name : envs) {
+    EnvConfig unused;
+    if (s.ok()) s = MakeEnvConfig(name, &unused);
+  }
+  if (s.ok() && envs.empty()) s = InvalidField("--envs", flags.Get("envs"), "must not be empty");
+  if (!s.ok()) {
+    std::fprintf(stderr, "atcsim-bench-core: %s\n", s.message().c_str());
+    return 2;
+  }
+  if (!PositiveIntList(flags, "aircraft", &counts, &error) ||
+      !PositiveIntList(flags, "neighbours", &neighbours, &error) ||
+      (flags.Get("pool-envs") != "none" &&
+       !PositiveIntList(flags, "pool-envs", &pool_envs, &error))) {
+    std::fprintf(stderr, "atcsim-bench-core: %s\n", error.c_str());
+    return 2;
+  }
+  const int repeats = static_cast<int>(repeats_flag);
   unsigned long long steal_start = 0, busy_start = 0;
   const bool steal_known = ReadStealTicks(&steal_start, &busy_start);
   std::printf(
@@ -314,7 +355,7 @@ int Main(int argc, char** argv) {
     }
     std::printf("\npool step, SA M=20 N=4, one thread (autoresets and batch outputs included):\n");
     std::printf("  %6s %20s %12s", "envs", "agent-steps/s (M)", "us per step");
-    if (cold_kb > 0) std::printf("   us per step, %ld KB touched before each", cold_kb);
+    if (cold_kb > 0) std::printf("   us per step, %lld KB touched before each", cold_kb);
     std::printf("\n");
     for (int n : pool_envs) {
       // Best of the repeats for each column; the cold cells alternate with the warm ones, so

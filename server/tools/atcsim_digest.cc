@@ -62,4 +62,18 @@ int Main() {
 }  // namespace
 }  // namespace atcsim
 
-int main() { return atcsim::Main(); }
+int main(int argc, char** argv) {
+  if (argc > 1 && (!std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h"))) {
+    std::printf(
+        "atcsim-digest: a digest of scenarios and seeded random roll-outs of every env, one line\n"
+        "an env and one for all; two builds or machines must print the same lines.\n"
+        "Usage: atcsim-digest (no arguments)\n");
+    return 0;
+  }
+  if (argc > 1) {
+    std::fprintf(stderr, "atcsim-digest: unexpected argument '%s' (it takes none; see --help)\n",
+                 argv[1]);
+    return 2;
+  }
+  return atcsim::Main();
+}

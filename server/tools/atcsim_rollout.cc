@@ -14,7 +14,9 @@
 
 int main(int argc, char** argv) {
   using namespace atcsim;
-  Flags flags("atcsim-rollout: an in-process roll-out for cross-checking the server.");
+  Flags flags(
+      "atcsim-rollout: an in-process roll-out for cross-checking the server.\n"
+      "Usage: atcsim-rollout --actions FILE --out FILE [--env SA] [--aircraft 10] [--seed 0]");
   flags.Define("env", "SA", "environment name");
   flags.Define("aircraft", "10", "aircraft per scenario");
   flags.Define("neighbours", "4", "observed neighbours");

@@ -8,7 +8,7 @@ namespace atcsim {
 
 void Flags::Define(const std::string& name, const std::string& default_value,
                    const std::string& help) {
-  entries_[name] = Entry{default_value, help};
+  entries_[name] = Entry{default_value, default_value, help};
   order_.push_back(name);
 }
 
@@ -53,8 +53,8 @@ std::string Flags::Help() const {
   os << usage_ << "\n\nFlags:\n";
   for (const std::string& name : order_) {
     const Entry& e = entries_.at(name);
-    os << "  --" << name << " (default: " << (e.value.empty() ? "\"\"" : e.value) << ")\n      "
-       << e.help << "\n";
+    os << "  --" << name << " (default: " << (e.default_value.empty() ? "\"\"" : e.default_value)
+       << ")\n      " << e.help << "\n";
   }
   return os.str();
 }

@@ -26,7 +26,7 @@ class Flags {
 
   // True when --help was given.
   bool help_requested() const { return help_; }
-  // The generated help text.
+  // The generated help text, with each flag's declared default (not a parsed value).
   std::string Help() const;
 
   // The value of a flag as text.
@@ -38,7 +38,7 @@ class Flags {
 
  private:
   struct Entry {
-    std::string value, help;
+    std::string value, default_value, help;
   };
   std::string usage_;
   std::map<std::string, Entry> entries_;
