@@ -269,15 +269,10 @@ int Main(int argc, char** argv) {
   flags.Define("neighbours", "2,4,8,12", "comma-separated neighbour counts N");
   flags.Define("pool-envs", "1,16,64,256", "batch sizes of the pool rows, or none");
   flags.Define("cold-kb", "0", "KB of other memory written before each pool step (0: none)");
+  if (const std::optional<int> exit = flags.ParseForMain("atcsim-bench-core", argc, argv)) {
+    return *exit;
+  }
   std::string error;
-  if (!flags.Parse(argc, argv, &error)) {
-    std::fprintf(stderr, "atcsim-bench-core: %s\n", error.c_str());
-    return 2;
-  }
-  if (flags.help_requested()) {
-    std::printf("%s", flags.Help().c_str());
-    return 0;
-  }
   double budget = 0;
   long long repeats_flag = 0, cold_kb = 0;
   std::vector<int> counts, neighbours, pool_envs;

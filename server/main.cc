@@ -77,16 +77,8 @@ int main(int argc, char** argv) {
                "CPUs of ZeroMQ's own threads instead (its I/O thread sends one reply while the "
                "serve loop steps the next batch: with batches of hundreds of envs it pays to let "
                "it run beside the learner); empty: as --cpus");
-  std::string error;
+  if (const std::optional<int> exit = flags.ParseForMain("atcsim-server", argc, argv)) return *exit;
   Status s;
-  if (!flags.Parse(argc, argv, &error)) {
-    std::cerr << "atcsim-server: " << error << "\n";
-    return 2;
-  }
-  if (flags.help_requested()) {
-    std::cout << flags.Help();
-    return 0;
-  }
   atcsim::ServiceOptions options;
   long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent,
       max_shared, max_queued, spin_us, log_burst;

@@ -45,15 +45,8 @@ int Main(int argc, char** argv) {
   flags.Define("csv", "", "write per-scenario metrics to this CSV file");
   flags.Define("export", "", "write the first scenario of the first count as JSON to this file");
   flags.Define("replay", "", "run the no-action policy on this scenario JSON file instead");
-  std::string error;
-  if (!flags.Parse(argc, argv, &error)) {
-    std::cerr << "atcsim-baseline: " << error << "\n";
-    return 2;
-  }
-  if (flags.help_requested()) {
-    std::cout << flags.Help();
-    return 0;
-  }
+  if (const std::optional<int> exit = flags.ParseForMain("atcsim-baseline", argc, argv))
+    return *exit;
   EnvConfig base;
   Status s = MakeEnvConfig(flags.Get("env"), &base);
   if (!s.ok()) return Fail(s);

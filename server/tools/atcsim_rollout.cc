@@ -23,15 +23,8 @@ int main(int argc, char** argv) {
   flags.Define("seed", "0", "scenario seed");
   flags.Define("actions", "", "float32 actions file [steps, agents, action_dim]");
   flags.Define("out", "", "output file");
-  std::string error;
-  if (!flags.Parse(argc, argv, &error)) {
-    std::cerr << "atcsim-rollout: " << error << "\n";
-    return 2;
-  }
-  if (flags.help_requested()) {
-    std::cout << flags.Help();
-    return 0;
-  }
+  if (const std::optional<int> exit = flags.ParseForMain("atcsim-rollout", argc, argv))
+    return *exit;
   EnvConfig config;
   long long aircraft, neighbours, seed;
   for (Status s : {MakeEnvConfig(flags.Get("env"), &config), flags.GetInt("aircraft", &aircraft),

@@ -1,6 +1,7 @@
 #include "server/tools/flags.h"
 
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <sstream>
 
@@ -46,6 +47,19 @@ bool Flags::Parse(int argc, char** argv, std::string* error) {
     it->second.value = value;
   }
   return true;
+}
+
+std::optional<int> Flags::ParseForMain(const char* program, int argc, char** argv) {
+  std::string error;
+  if (!Parse(argc, argv, &error)) {
+    std::fprintf(stderr, "%s: %s\n", program, error.c_str());
+    return 2;
+  }
+  if (help_requested()) {
+    std::fputs(Help().c_str(), stdout);
+    return 0;
+  }
+  return std::nullopt;
 }
 
 std::string Flags::Help() const {

@@ -4,6 +4,7 @@
 #define ATCSIM_SERVER_TOOLS_FLAGS_H_
 
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,10 @@ class Flags {
   // Parses argv. Returns false with `error` set for unknown flags or missing values; sets
   // help_requested() for --help / -h.
   bool Parse(int argc, char** argv, std::string* error);
+
+  // Parse for a tool's main: nullopt to go on, or the status to exit with after printing the
+  // help on stdout (0) or "program: error" on stderr (2).
+  std::optional<int> ParseForMain(const char* program, int argc, char** argv);
 
   // True when --help was given.
   bool help_requested() const { return help_; }

@@ -114,5 +114,19 @@ TEST_CASE("--help is a request, not a flag; the help lists every flag's default 
   CHECK(help.find("worker threads") != std::string::npos);
 }
 
+TEST_CASE("ParseForMain says whether a tool's main goes on, and with what it exits if not") {
+  std::vector<std::string> help = {"prog", "--help"}, bad = {"prog", "--nope"},
+                           good = {"prog", "--threads", "2"};
+  const auto parse = [](std::vector<std::string>& args) {
+    Flags flags = ExampleFlags();
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    return flags.ParseForMain("prog", static_cast<int>(argv.size()), argv.data());
+  };
+  CHECK(parse(help) == 0);
+  CHECK(parse(bad) == 2);
+  CHECK_FALSE(parse(good).has_value());
+}
+
 }  // namespace
 }  // namespace atcsim
