@@ -64,15 +64,16 @@ Status Env::ResetToScenario(const Scenario& scenario, const StepBuffers& out) {
   return Status::Ok();
 }
 
-Status Env::ValidateActions(const float* actions) const {
+Status Env::ValidateActions(const float* actions, int batch_row) const {
   const int n = spec_->num_agents * spec_->action_dim;
   for (int k = 0; k < n; ++k) {
     const float v = actions[k];
     if (!std::isfinite(v) || v < spec_->action_low || v > spec_->action_high) {
       const int agent = k / spec_->action_dim;
-      return InvalidField(
-          "actions[" + std::to_string(agent) + "]." + spec_->action_names[k % spec_->action_dim], v,
-          "must be finite and within [-1, 1]");
+      const std::string row = batch_row >= 0 ? "[" + std::to_string(batch_row) + "]" : "";
+      return InvalidField("actions" + row + "[" + std::to_string(agent) + "]." +
+                              spec_->action_names[k % spec_->action_dim],
+                          v, "must be finite and within [-1, 1]");
     }
   }
   return Status::Ok();

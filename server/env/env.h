@@ -62,8 +62,10 @@ class Env {
   Status ResetToScenario(const Scenario& scenario, const StepBuffers& out);
 
   // Checks a joint action [agents, action_dim]: finite and within the bounds. Inactive slots are
-  // checked too, so a malformed batch is refused whole.
-  Status ValidateActions(const float* actions) const;
+  // checked too, so a malformed batch is refused whole. The error's field is
+  // "actions[agent].name", or "actions[batch_row][agent].name" for row batch_row >= 0 of a
+  // batch's actions.
+  Status ValidateActions(const float* actions, int batch_row = -1) const;
 
   // Advances one step with the joint action. FAILED_PRECONDITION before Reset or after the
   // episode ended; INVALID_ARGUMENT for a bad action (and then nothing changes).

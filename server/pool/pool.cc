@@ -177,8 +177,10 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
       return Status(StatusCode::kFailedPrecondition,
                     "env " + std::to_string(ids[b]) + " has not been reset");
     }
-    Status s = env.ValidateActions(actions + b * per_env);
-    if (!s.ok()) return Status(s.code(), "env " + std::to_string(ids[b]) + ": " + s.message());
+    Status s = env.ValidateActions(actions + b * per_env, static_cast<int>(b));
+    if (!s.ok()) {
+      return Status(s.code(), s.message() + " (env " + std::to_string(ids[b]) + ")", s.field());
+    }
   }
   // Autoreset scenarios are generated up front too: a generator failure must not leave the
   // batch half stepped.

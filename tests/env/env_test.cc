@@ -181,6 +181,7 @@ TEST_CASE("Bad actions are refused and change nothing") {
     Status s = env->Step(a.data(), b.view());
     CHECK(s.code() == StatusCode::kInvalidArgument);
     CHECK_THAT(s.message(), Catch::Contains("actions[1].turn=nan"));
+    CHECK(s.field() == "actions[1].turn");
   }
   SECTION("out of bounds") {
     a[4] = 1.5f;

@@ -114,8 +114,15 @@ TEST_CASE("Pool calls are all-or-nothing") {
   SECTION("one bad action refuses the batch") {
     a[4 * 5 * 2 - 1] = NAN;
     Status s = pool->Step({}, a.data(), a.size(), &tp, &r);
-    CHECK_THAT(s.message(), Catch::Contains("env 3"));
+    CHECK(s.message() == "actions[3][4].turn=nan: must be finite and within [-1, 1] (env 3)");
+    CHECK(s.field() == "actions[3][4].turn");
     for (int e = 0; e < 4; ++e) CHECK(pool->env(e).metrics().steps == 0);
+  }
+  SECTION("a bad action names its row of the request, and the env that row steps") {
+    a[1 * 5 * 2 + 1] = 2.0f;  // row 1, agent 0, turn
+    const Status s = pool->Step({3, 2}, a.data(), 2 * 5 * 2, &tp, &r);
+    CHECK(s.field() == "actions[1][0].turn");
+    CHECK_THAT(s.message(), Catch::EndsWith("(env 2)"));
   }
   SECTION("unknown and duplicate ids") {
     const Status unknown = pool->Step({0, 9}, a.data(), 20, &tp, &r);

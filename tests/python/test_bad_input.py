@@ -123,8 +123,9 @@ def test_bad_action_values(conn, value, fragment):
     pool = make_pool(conn)
     a = np.full((2, 5, 2), -1, np.float32)
     a[1, 3, 1] = value
+    # Row 1 of the batch's actions, agent 3, its second action (turn).
     expect_error(lambda: conn.call("step", step_request(pool, a)), "INVALID_ARGUMENT",
-                 "actions[3].turn=" + fragment)
+                 "actions[1][3].turn=" + fragment, field="actions[1][3].turn")
     still_works(conn, pool, 0)
 
 
