@@ -128,8 +128,10 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
     } else if (rs.use_scenario_set) {
       Status s =
           ScenarioSeed(rs.scenario_set, spec().num_agents, rs.scenario_indices[b], &seeds[b]);
-      if (!s.ok())
-        return Status(s.code(), "scenario_indices[" + std::to_string(b) + "]: " + s.message());
+      if (!s.ok()) {
+        const std::string field = "scenario_indices[" + std::to_string(b) + "]";
+        return Status(s.code(), field + ": " + s.message(), field);
+      }
     } else {
       seeds[b] = next_seeds_[ids[b]];
     }
@@ -193,7 +195,8 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   for (size_t r : resetting) {
     Status s = GenerateScenario(config().scenario, next_seeds_[ids[r]], &scenarios_[r]);
     if (!s.ok())
-      return Status(s.code(), "autoreset of env " + std::to_string(ids[r]) + ": " + s.message());
+      return Status(s.code(), "autoreset of env " + std::to_string(ids[r]) + ": " + s.message(),
+                    s.field());
   }
   for (size_t r : resetting) TakeNextSeed(ids[r]);
 

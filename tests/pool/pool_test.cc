@@ -145,7 +145,9 @@ TEST_CASE("Pool calls are all-or-nothing") {
     ResetSpec rs;
     rs.use_scenario_set = true;
     rs.scenario_indices = {0, 1, 2, 1000};
-    CHECK_THAT(pool->Reset({}, rs, &tp, &r).message(), Catch::Contains("scenario_indices[3]"));
+    const Status s = pool->Reset({}, rs, &tp, &r);
+    CHECK_THAT(s.message(), Catch::Contains("scenario_indices[3]"));
+    CHECK(s.field() == "scenario_indices[3]");
   }
   CHECK(r.obs.ToVector() == obs);  // the output buffers were not touched either
 }
