@@ -1,5 +1,7 @@
 # One server and one learner that talks to it over the compose network:
 #   docker compose -f docker/compose.yaml up --build
+# and whether the server keeps the protocol (the compliance suite, from the learner image):
+#   docker compose -f docker/compose.yaml run learner atcsim.compliance tcp://server:5555
 services:
   server:
     build:

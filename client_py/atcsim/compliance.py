@@ -1,0 +1,410 @@
+"""Whether the server at an endpoint keeps the atcsim.v1 contract: a compliance suite in the spirit
+of dm_env_rpc's, for any atcsim server (a deployed image, a remote host, another implementation).
+
+    python -m atcsim.compliance tcp://host:5555        # a line a check; exit status 1 on a failure
+
+Each check speaks only the protocol, through the client's own ``Connection`` and ``RemotePool``,
+and closes every pool it makes, so it can run against a server that others use. It relies on no
+flag of the server: caps come from the server's hello. ``tests/python/test_compliance.py`` runs
+every check against the build's server, so the suite itself is tested.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable, Dict, Iterator, List, Optional, Sequence
+
+import numpy as np
+
+from atcsim._proto import pb
+from atcsim.connection import PROTOCOL_VERSION, Connection
+from atcsim.errors import AtcsimError
+from atcsim.remote_pool import Batch, RemotePool, endpoint_is_local
+
+# The envs every v1 server serves.
+REQUIRED_ENVS = ("SA", "PA", "PL5", "PL20", "RE")
+# The arrays of a batch that a seeded pool must reproduce bit for bit.
+BATCH_ARRAYS = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset")
+
+
+class ComplianceError(AssertionError):
+    """A server broke the contract; the message says where."""
+
+
+def require(condition: bool, what: str) -> None:
+    """Raises ComplianceError(what) unless ``condition``."""
+    if not condition:
+        raise ComplianceError(what)
+
+
+def expect_refusal(call: Callable[[], object], code: str, field: Optional[str], what: str) -> None:
+    """``call`` must raise AtcsimError with ``code`` and, given one, ``field``."""
+    try:
+        call()
+    except AtcsimError as error:
+        require(error.code == code and (field is None or error.field == field),
+                f"{what}: got {error.code} about {error.field!r} ({error.message}), expected "
+                f"{code} about {field!r}")
+        return
+    raise ComplianceError(f"{what}: the server accepted it, expected {code}")
+
+
+class Session:
+    """Connections and pools of one check; closes them all at the end, errors or not."""
+
+    def __init__(self, endpoint: str, timeout_s: float):
+        self.endpoint = endpoint
+        self.timeout_s = timeout_s
+        self._connections: List[Connection] = []
+        self._pools: List[RemotePool] = []
+
+    def connection(self) -> Connection:
+        """A fresh connection (a client identity of its own)."""
+        conn = Connection(self.endpoint, timeout_s=self.timeout_s)
+        self._connections.append(conn)
+        return conn
+
+    def pool(self, conn: Connection, config, num_envs: int, **kwargs) -> RemotePool:
+        """A pool on ``conn``, closed with the session."""
+        pool = RemotePool(conn, config, num_envs, **kwargs)
+        self._pools.append(pool)
+        return pool
+
+    def close_pool(self, pool: RemotePool) -> None:
+        """Closes a pool, waiting no longer for the reply than for any other."""
+        pool.close(timeout_s=self.timeout_s)
+
+    def close(self) -> None:
+        for pool in self._pools:
+            with contextlib.suppress(Exception):
+                self.close_pool(pool)
+        for conn in self._connections:
+            conn.close()
+
+
+def hello(conn: Connection) -> "pb.HelloResponse":
+    return conn.call("hello", pb.HelloRequest(client_name="atcsim.compliance"))
+
+
+def random_actions(pool: RemotePool, rng: np.random.Generator, num_envs: Optional[int] = None):
+    """Actions drawn inside the spec's bounds, shaped [envs, agents, action_dim]."""
+    s = pool.spec
+    shape = (pool.num_envs if num_envs is None else num_envs, s.num_agents, s.action_dim)
+    return rng.uniform(s.action_low, s.action_high, shape).astype(np.float32)
+
+
+def copy_batch(batch: Batch) -> Dict[str, np.ndarray]:
+    """The batch's arrays, copied out of whatever buffer or slot they view."""
+    return {name: np.array(getattr(batch, name)) for name in BATCH_ARRAYS}
+
+
+def same_bits(a: Dict[str, np.ndarray], b: Dict[str, np.ndarray]) -> bool:
+    return all(a[k].dtype == b[k].dtype and a[k].shape == b[k].shape
+               and a[k].tobytes() == b[k].tobytes() for k in BATCH_ARRAYS)
+
+
+CHECKS: Dict[str, Callable[[Session], None]] = {}
+
+
+def check(fn: Callable[[Session], None]) -> Callable[[Session], None]:
+    """Registers a check under its name, in the order of this file."""
+    CHECKS[fn.__name__] = fn
+    return fn
+
+
+@check
+def hello_declares_the_protocol_envs_and_caps(session: Session) -> None:
+    h = hello(session.connection())
+    require(h.protocol_version == PROTOCOL_VERSION,
+            f"hello: protocol_version {h.protocol_version}, expected {PROTOCOL_VERSION}")
+    require(bool(h.server_version), "hello: no server_version")
+    missing = [e for e in REQUIRED_ENVS if e not in h.env_names]
+    require(not missing, f"hello: env_names {list(h.env_names)} lack {missing}")
+    require(h.max_envs_per_pool >= 1 and h.max_aircraft >= 2 and h.max_request_bytes >= 1024,
+            f"hello: caps too small to serve anything ({h.max_envs_per_pool} envs, "
+            f"{h.max_aircraft} aircraft, {h.max_request_bytes} bytes)")
+
+
+@check
+def every_reply_carries_its_request_id(session: Session) -> None:
+    conn = session.connection()
+    sent = {conn.send("stats", pb.StatsRequest()): "OK",
+            conn.send("step", pb.StepRequest(pool_id=2**63)): "NOT_FOUND",
+            conn.send("hello", pb.HelloRequest()): "OK"}
+    seen = {}
+    for _ in sent:
+        response = conn.recv_raw()
+        seen[response.request_id] = pb.StatusCode.Name(response.status.code)
+    require(seen == sent, f"three requests in flight: replies {seen}, expected {sent}")
+
+
+@check
+def protocol_errors_get_an_error_reply(session: Session) -> None:
+    conn = session.connection()
+    wrong = pb.Request(protocol_version=PROTOCOL_VERSION + 1, request_id=7)
+    wrong.hello.SetInParent()
+    conn.send_raw(wrong.SerializeToString())
+    r = conn.recv_raw()
+    require(r.request_id == 7 and r.status.code == pb.PROTOCOL
+            and r.status.field == "protocol_version",
+            f"a wrong protocol version: reply {r.request_id} {pb.StatusCode.Name(r.status.code)} "
+            f"about {r.status.field!r}, expected 7 PROTOCOL about 'protocol_version'")
+    conn.send_raw(b"\xff\xfe not protobuf \x00")
+    r = conn.recv_raw()
+    require(r.status.code == pb.PROTOCOL,
+            f"undecodable bytes: {pb.StatusCode.Name(r.status.code)}, expected PROTOCOL")
+    empty = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=8)
+    conn.send_raw(empty.SerializeToString())
+    r = conn.recv_raw()
+    require(r.request_id == 8 and r.status.code == pb.PROTOCOL,
+            f"a request with no body: {pb.StatusCode.Name(r.status.code)}, expected PROTOCOL")
+    hello(conn)  # the connection still serves
+
+
+@check
+def oversized_requests_are_refused_unread(session: Session) -> None:
+    conn = session.connection()
+    limit = hello(conn).max_request_bytes
+    conn.send_raw(b"\x00" * (limit + 1))
+    r = conn.recv_raw()
+    require(r.status.code == pb.RESOURCE_EXHAUSTED,
+            f"a request of {limit + 1} bytes (limit {limit}): "
+            f"{pb.StatusCode.Name(r.status.code)}, expected RESOURCE_EXHAUSTED")
+    hello(conn)
+
+
+@check
+def every_env_declares_a_consistent_spec(session: Session) -> None:
+    conn = session.connection()
+    for env in REQUIRED_ENVS:
+        pool = session.pool(conn, {"env": env, "num_aircraft": 5}, 1)
+        s = pool.spec
+        require(s.env == env and s.num_agents == 5, f"{env}: spec of {s.env} with "
+                f"{s.num_agents} agents, expected {env} with 5")
+        require(s.obs_dim == len(s.features) > 0, f"{env}: obs_dim {s.obs_dim} but "
+                f"{len(s.features)} features")
+        require(s.action_dim == len(s.action_names) > 0, f"{env}: action_dim {s.action_dim} "
+                f"but {len(s.action_names)} action names")
+        require(s.action_low < s.action_high, f"{env}: action bounds [{s.action_low}, "
+                f"{s.action_high}]")
+        require(s.max_steps > 0 and s.step_s > 0, f"{env}: max_steps {s.max_steps}, step_s "
+                f"{s.step_s}")
+        require(s.termination in ("individual", "global"), f"{env}: termination "
+                f"{s.termination!r}")
+        require(s.params.get("scenario.num_aircraft") == 5, f"{env}: resolved params say "
+                f"{s.params.get('scenario.num_aircraft')} aircraft, expected 5")
+        session.close_pool(pool)
+
+
+@check
+def batches_have_the_specs_shapes(session: Session) -> None:
+    pool = session.pool(session.connection(), {"env": "SA", "num_aircraft": 6,
+                                               "num_neighbours": 3}, 3, base_seed=1)
+    s, rng = pool.spec, np.random.default_rng(0)
+    for batch in [pool.reset()] + [pool.step(random_actions(pool, rng)) for _ in range(3)]:
+        shapes = {"obs": ((3, 6, s.obs_dim), np.float32), "reward": ((3, 6), np.float32),
+                  "terminated": ((3, 6), np.bool_), "truncated": ((3, 6), np.bool_),
+                  "active": ((3, 6), np.bool_), "present": ((3, 6), np.bool_),
+                  "autoreset": ((3,), np.bool_)}
+        for name, (shape, dtype) in shapes.items():
+            a = getattr(batch, name)
+            require(a.shape == shape and a.dtype == dtype,
+                    f"{name}: {a.dtype}{list(a.shape)}, expected {np.dtype(dtype)}{list(shape)}")
+        require(list(batch.env_ids) == [0, 1, 2], f"env_ids {list(batch.env_ids)}")
+        require(bool(np.isfinite(batch.obs).all() and np.isfinite(batch.reward).all()),
+                "non-finite observations or rewards")
+        require(not (batch.obs[~batch.active] != 0).any(), "an inactive slot observes something")
+
+
+@check
+def same_seeds_give_the_same_bits_in_every_layout(session: Session) -> None:
+    conn = session.connection()
+    config = {"env": "PA", "num_aircraft": 8}
+    layouts = {"packed": {"shared_memory": False}, "frames": {"layout": "frames"},
+               "inline": {"layout": "inline"}}
+    if endpoint_is_local(session.endpoint):
+        layouts["shared memory"] = {}  # the default where it works
+    pools = {name: session.pool(conn, config, 4, seeds=[11, 12, 13, 14], **kw)
+             for name, kw in layouts.items()}
+    other = session.pool(conn, config, 4, seeds=[21, 22, 23, 24], shared_memory=False)
+    rng = np.random.default_rng(3)
+    runs = {name: [copy_batch(p.reset())] for name, p in pools.items()}
+    require(not np.array_equal(other.reset().obs, runs["packed"][0]["obs"]),
+            "other seeds gave the same first observations")
+    for _ in range(12):
+        actions = random_actions(other, rng)
+        for name, p in pools.items():
+            runs[name].append(copy_batch(p.step(actions)))
+    for name, run in runs.items():
+        for k, (a, b) in enumerate(zip(run, runs["packed"])):
+            require(same_bits(a, b), f"layout {name!r} differs from 'packed' at call {k}")
+
+
+@check
+def refused_steps_change_nothing(session: Session) -> None:
+    conn = session.connection()
+    config = {"env": "SA", "num_aircraft": 5}
+    a, b = (session.pool(conn, config, 2, seeds=[4, 5], shared_memory=False) for _ in range(2))
+    a.reset(), b.reset()
+    good = np.zeros((2, 5, a.spec.action_dim), np.float32)
+    bad_value = good.copy()
+    bad_value[1, 3, -1] = np.nan
+    out_of_bounds = good.copy()
+    out_of_bounds[0, 0, 0] = a.spec.action_high * 2
+    name = a.spec.action_names[-1]
+
+    def step_raw(actions, dtype=pb.FLOAT32, env_ids=()):
+        req = pb.StepRequest(pool_id=a.pool_id, env_ids=list(env_ids))
+        req.actions.dtype, req.actions.data = dtype, actions.astype("<f4").tobytes()
+        req.actions.shape[:] = actions.shape
+        return conn.call("step", req)
+
+    expect_refusal(lambda: step_raw(good[:, :4]), "INVALID_ARGUMENT", "actions.shape",
+                   "actions of the wrong shape")
+    expect_refusal(lambda: step_raw(good, dtype=pb.FLOAT64), "INVALID_ARGUMENT",
+                   "actions.dtype", "actions of the wrong dtype")
+    expect_refusal(lambda: step_raw(bad_value), "INVALID_ARGUMENT", f"actions[1][3].{name}",
+                   "a NaN action")
+    expect_refusal(lambda: step_raw(out_of_bounds), "INVALID_ARGUMENT", None,
+                   "an action out of bounds")
+    expect_refusal(lambda: step_raw(good[:1], env_ids=[2]), "NOT_FOUND", "env_ids[0]",
+                   "an env id past the pool")
+    expect_refusal(lambda: step_raw(good, env_ids=[1, 1]), "INVALID_ARGUMENT", "env_ids[1]",
+                   "an env id given twice")
+    for k in range(3):
+        after_a, after_b = copy_batch(a.step(good)), copy_batch(b.step(good))
+        require(same_bits(after_a, after_b), f"after the refusals, step {k} differs from the "
+                "twin pool's: a refused step changed the pool")
+
+
+@check
+def pools_belong_to_their_client_and_close(session: Session) -> None:
+    mine, theirs = session.connection(), session.connection()
+    pool = session.pool(mine, {"env": "SA", "num_aircraft": 4}, 1, shared_memory=False)
+    pool.reset()
+    expect_refusal(lambda: theirs.call("reset", pb.ResetRequest(pool_id=pool.pool_id)),
+                   "NOT_FOUND", "pool_id", "another client's pool")
+    expect_refusal(lambda: theirs.call("close", pb.CloseRequest(pool_id=pool.pool_id)),
+                   "NOT_FOUND", "pool_id", "closing another client's pool")
+    pool.step(np.zeros((1, 4, pool.spec.action_dim), np.float32))  # still the owner's
+    session.close_pool(pool)
+    expect_refusal(lambda: mine.call("reset", pb.ResetRequest(pool_id=pool.pool_id)),
+                   "NOT_FOUND", "pool_id", "a closed pool")
+
+
+@check
+def finished_episodes_autoreset_on_the_next_step(session: Session) -> None:
+    conn = session.connection()
+    probe = session.pool(conn, {"env": "SA", "num_aircraft": 3}, 1, shared_memory=False)
+    step_s = probe.spec.step_s
+    session.close_pool(probe)
+    config = {"env": "SA", "num_aircraft": 3, "max_time_s": 3 * step_s}  # 3-step episodes
+    pool, twin = (session.pool(conn, config, 1, seeds=[9], shared_memory=False)
+                  for _ in range(2))
+    pool.reset(), twin.reset()
+    still = np.zeros((1, 3, pool.spec.action_dim), np.float32)
+    turn = np.full_like(still, pool.spec.action_high)
+    for k in range(3):
+        last = pool.step(still)
+        twin.step(still)
+    require(bool(last.truncated[0][last.active[0]].all()) and not last.autoreset[0],
+            "the step at max_time_s did not truncate every active agent")
+    ended = [e for e in last.episodes if not e["closed_by_autoreset"]]
+    require(len(ended) == 1 and ended[0]["steps"] == 3 and ended[0]["truncated"],
+            f"the ending step's episodes: {last.episodes}")
+    # The next step starts a new episode and ignores its action: the twin, given no action,
+    # must see the same bits, then and on the step after.
+    fresh, twin_fresh = copy_batch(pool.step(turn)), copy_batch(twin.step(still))
+    require(bool(fresh["autoreset"][0]) and bool(fresh["active"][0].all())
+            and not fresh["reward"].any(), "the step after the end did not autoreset")
+    require(same_bits(fresh, twin_fresh), "the autoreset step executed its action")
+    require(same_bits(copy_batch(pool.step(still)), copy_batch(twin.step(still))),
+            "the episodes after the autoreset differ")
+
+
+@check
+def caps_and_bad_configs_are_refused(session: Session) -> None:
+    conn = session.connection()
+    h = hello(conn)
+
+    def make(config, num_envs=1):
+        return session.pool(conn, config, num_envs, shared_memory=False)
+
+    expect_refusal(lambda: make({"env": "SA", "num_aircraft": 2}, h.max_envs_per_pool + 1),
+                   "RESOURCE_EXHAUSTED", "make.num_envs", "more envs than max_envs_per_pool")
+    expect_refusal(lambda: make({"env": "SA", "num_aircraft": h.max_aircraft + 1}),
+                   "RESOURCE_EXHAUSTED", "scenario.num_aircraft", "more aircraft than max_aircraft")
+    expect_refusal(lambda: make({"env": "NO_SUCH_ENV"}), "NOT_FOUND", "env", "an unknown env")
+    expect_refusal(lambda: make({"env": "SA", "num_neighbours": 0}), "INVALID_ARGUMENT",
+                   "num_neighbours", "no neighbours")
+    expect_refusal(lambda: make({"env": "SA", "reward.drift": float("nan")}), "INVALID_ARGUMENT",
+                   "reward.drift", "a NaN reward weight")
+    expect_refusal(lambda: make({"env": "SA", "no_such_param": 1}), "NOT_FOUND",
+                   "params.no_such_param", "an unknown parameter")
+    make({"env": "SA", "num_aircraft": 3}).reset()  # and a good one still works
+
+
+@dataclass
+class Outcome:
+    """One check's result."""
+    name: str
+    passed: bool
+    detail: str  # empty, or what was wrong
+    seconds: float
+
+
+@contextlib.contextmanager
+def open_session(endpoint: str, timeout_s: float = 30.0) -> Iterator[Session]:
+    """A session whose pools and connections close when it ends."""
+    s = Session(endpoint, timeout_s)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def run(endpoint: str, names: Optional[Sequence[str]] = None,
+        timeout_s: float = 30.0) -> List[Outcome]:
+    """Runs the named checks (all, in order, by default) against ``endpoint``."""
+    unknown = sorted(set(names or ()) - set(CHECKS))
+    if unknown:
+        raise ValueError(f"unknown checks {unknown}; known: {list(CHECKS)}")
+    outcomes = []
+    for name in names or list(CHECKS):
+        start = time.perf_counter()
+        try:
+            with open_session(endpoint, timeout_s) as s:
+                CHECKS[name](s)
+            outcomes.append(Outcome(name, True, "", time.perf_counter() - start))
+        except Exception as error:  # whatever a broken server provokes is that check's failure
+            detail = str(error) if isinstance(error, (ComplianceError, AtcsimError)) else (
+                f"{type(error).__name__}: {error}")
+            outcomes.append(Outcome(name, False, detail, time.perf_counter() - start))
+    return outcomes
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m atcsim.compliance",
+        description="Checks that the atcsim server at ENDPOINT keeps the atcsim.v1 protocol.")
+    parser.add_argument("endpoint", help="e.g. tcp://127.0.0.1:5555")
+    parser.add_argument("--check", action="append", choices=list(CHECKS),
+                        help="run only this check (repeatable)")
+    parser.add_argument("--timeout-s", type=float, default=30.0,
+                        help="how long to wait for any one reply")
+    args = parser.parse_args(argv)
+    outcomes = run(args.endpoint, args.check, args.timeout_s)
+    for o in outcomes:
+        print(f"{'PASS' if o.passed else 'FAIL'}  {o.name}  ({o.seconds:.2f} s)"
+              + (f"\n      {o.detail}" if o.detail else ""))
+    failed = sum(not o.passed for o in outcomes)
+    print(f"{len(outcomes) - failed} of {len(outcomes)} checks passed against {args.endpoint}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
