@@ -20,7 +20,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <sstream>
 #include <vector>
 
@@ -237,22 +236,17 @@ std::vector<std::string> SplitList(const std::string& text) {
   return out;
 }
 
-// Parses a flag of comma-separated positive integers into *out; false with *error naming it.
-bool PositiveIntList(const Flags& flags, const std::string& name, std::vector<int>* out,
-                     std::string* error) {
+// Reads a flag of comma-separated integers in [1, 1000000] into *out; the error names the flag.
+Status PositiveIntList(const Flags& flags, const std::string& name, std::vector<int>* out) {
   std::vector<long long> values;
-  Status s = flags.GetIntList(name, &values);
+  ATCSIM_RETURN_IF_ERROR(flags.GetIntList(name, &values));
   for (long long v : values) {
-    if (s.ok() && (v < 1 || v > 1000000)) {
-      s = InvalidField("--" + name, flags.Get(name), "must be integers in [1, 1000000]");
+    if (v < 1 || v > 1000000) {
+      return InvalidField("--" + name, flags.Get(name), "must be integers in [1, 1000000]");
     }
   }
-  if (!s.ok()) {
-    *error = s.message();
-    return false;
-  }
   out->assign(values.begin(), values.end());
-  return true;
+  return Status::Ok();
 }
 
 int Main(int argc, char** argv) {
@@ -272,7 +266,6 @@ int Main(int argc, char** argv) {
   if (const std::optional<int> exit = flags.ParseForMain("atcsim-bench-core", argc, argv)) {
     return *exit;
   }
-  std::string error;
   double budget = 0;
   long long repeats_flag = 0, cold_kb = 0;
   std::vector<int> counts, neighbours, pool_envs;
@@ -294,15 +287,12 @@ int Main(int argc, char** argv) {
     if (s.ok()) s = MakeEnvConfig(name, &unused);
   }
   if (s.ok() && envs.empty()) s = InvalidField("--envs", flags.Get("envs"), "must not be empty");
+  if (s.ok()) s = PositiveIntList(flags, "aircraft", &counts);
+  if (s.ok()) s = PositiveIntList(flags, "neighbours", &neighbours);
+  if (s.ok() && flags.Get("pool-envs") != "none")
+    s = PositiveIntList(flags, "pool-envs", &pool_envs);
   if (!s.ok()) {
     std::fprintf(stderr, "atcsim-bench-core: %s\n", s.message().c_str());
-    return 2;
-  }
-  if (!PositiveIntList(flags, "aircraft", &counts, &error) ||
-      !PositiveIntList(flags, "neighbours", &neighbours, &error) ||
-      (flags.Get("pool-envs") != "none" &&
-       !PositiveIntList(flags, "pool-envs", &pool_envs, &error))) {
-    std::fprintf(stderr, "atcsim-bench-core: %s\n", error.c_str());
     return 2;
   }
   const int repeats = static_cast<int>(repeats_flag);
