@@ -1,8 +1,8 @@
 // atcsim-echo: a ROUTER that sends every message straight back. The client benchmark measures
 // the raw ZeroMQ round trip against it to see what the protocol and the simulation add.
 // Usage: atcsim-echo [ENDPOINT [BUSY_US]]; BUSY_US > 0 spins that long before each echo, a server
-// that works as long as a step does but sends nothing more than the echo. A bad argument or an
-// endpoint that cannot be bound exits 2 with a line naming it.
+// that works as long as a step does but sends nothing more than the echo. A bad argument exits 2
+// and an endpoint that cannot be bound 1 (as atcsim-server does), with a line naming it.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
     router.bind(endpoint);
   } catch (const zmq::error_t& e) {
     std::fprintf(stderr, "atcsim-echo: ENDPOINT=%s: cannot bind: %s\n", endpoint.c_str(), e.what());
-    return 2;
+    return 1;
   }
   std::printf("atcsim-echo ready endpoint=%s\n", router.get(zmq::sockopt::last_endpoint).c_str());
   std::fflush(stdout);

@@ -1,5 +1,5 @@
 """The project's command-line tools: --help prints a usage and exits 0; a bad argument exits 2
-with one line naming it, before the tool does any work."""
+with one line naming it, before the tool does any work; an endpoint that cannot be bound, 1."""
 
 import subprocess
 
@@ -22,7 +22,6 @@ BAD_ARGUMENTS = [
     ("atcsim-server", ["--thread", "2"], "unknown flag --thread"),
     ("atcsim-server", ["--threads"], "flag --threads needs a value"),
     ("atcsim-echo", ["tcp://127.0.0.1:*", "ten"], "BUSY_US=ten"),
-    ("atcsim-echo", ["nowhere://x"], "ENDPOINT=nowhere://x: cannot bind"),
     ("atcsim-echo", ["--busy", "5"], "unexpected argument '--busy'"),
     ("atcsim-baseline", ["--scenario", "5"], "unknown flag --scenario"),
     ("atcsim-rollout", ["--seed"], "flag --seed needs a value"),
@@ -54,3 +53,14 @@ def test_a_bad_argument_exits_2_naming_it(tool, args, says):
     assert says in done.stderr, done.stderr
     # Refused before any work: nothing measured, served or printed on stdout.
     assert done.stdout == ""
+
+
+@pytest.mark.parametrize("tool,args,says", [
+    ("atcsim-server", ["--bind", "nowhere://x"], "--bind=nowhere://x"),
+    ("atcsim-echo", ["nowhere://x"], "ENDPOINT=nowhere://x: cannot bind"),
+])
+def test_an_endpoint_that_cannot_be_bound_exits_1_naming_it(tool, args, says):
+    done = run(tool, args)
+    assert done.returncode == 1, (done.returncode, done.stdout, done.stderr)
+    assert says in done.stderr, done.stderr
+    assert "ready" not in done.stdout
