@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 #include <string>
 #include <utility>
 
@@ -71,9 +72,12 @@ Status Env::ValidateActions(const float* actions, int batch_row) const {
     if (!std::isfinite(v) || v < spec_->action_low || v > spec_->action_high) {
       const int agent = k / spec_->action_dim;
       const std::string row = batch_row >= 0 ? "[" + std::to_string(batch_row) + "]" : "";
+      std::ostringstream bounds;
+      bounds << "must be finite and within [" << spec_->action_low << ", " << spec_->action_high
+             << "]";
       return InvalidField("actions" + row + "[" + std::to_string(agent) + "]." +
                               spec_->action_names[k % spec_->action_dim],
-                          v, "must be finite and within [-1, 1]");
+                          v, bounds.str());
     }
   }
   return Status::Ok();
