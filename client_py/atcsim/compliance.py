@@ -79,6 +79,7 @@ class Session:
         pool.close(timeout_s=self.timeout_s)
 
     def close(self) -> None:
+        """Closes every pool (ignoring errors: the server may be what failed) and connection."""
         for pool in self._pools:
             with contextlib.suppress(Exception):
                 self.close_pool(pool)
@@ -87,6 +88,7 @@ class Session:
 
 
 def hello(conn: Connection) -> "pb.HelloResponse":
+    """The server's hello on ``conn``."""
     return conn.call("hello", pb.HelloRequest(client_name="atcsim.compliance"))
 
 
@@ -103,6 +105,7 @@ def copy_batch(batch: Batch) -> Dict[str, np.ndarray]:
 
 
 def same_bits(a: Dict[str, np.ndarray], b: Dict[str, np.ndarray]) -> bool:
+    """Whether two copied batches hold the same dtypes, shapes and bytes."""
     return all(a[k].dtype == b[k].dtype and a[k].shape == b[k].shape
                and a[k].tobytes() == b[k].tobytes() for k in BATCH_ARRAYS)
 
