@@ -52,6 +52,11 @@ class Status {
   Status WithField(std::string field) const {
     return ok() ? *this : Status(code_, message_, std::move(field));
   }
+  // This status with another message, its code and field kept (an OK status stays OK): for a
+  // caller that adds context to an error it passes on.
+  Status WithMessage(std::string message) const {
+    return ok() ? *this : Status(code_, std::move(message), field_);
+  }
   // "CODE: message", for logs.
   std::string ToString() const { return std::string(StatusCodeName(code_)) + ": " + message_; }
 

@@ -130,7 +130,7 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
           ScenarioSeed(rs.scenario_set, spec().num_agents, rs.scenario_indices[b], &seeds[b]);
       if (!s.ok()) {
         const std::string field = "scenario_indices[" + std::to_string(b) + "]";
-        return Status(s.code(), field + ": " + s.message(), field);
+        return s.WithMessage(field + ": " + s.message()).WithField(field);
       }
     } else {
       seeds[b] = next_seeds_[ids[b]];
@@ -180,9 +180,7 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
                     "env " + std::to_string(ids[b]) + " has not been reset");
     }
     Status s = env.ValidateActions(actions + b * per_env, static_cast<int>(b));
-    if (!s.ok()) {
-      return Status(s.code(), s.message() + " (env " + std::to_string(ids[b]) + ")", s.field());
-    }
+    if (!s.ok()) return s.WithMessage(s.message() + " (env " + std::to_string(ids[b]) + ")");
   }
   // Autoreset scenarios are generated up front too: a generator failure must not leave the
   // batch half stepped.
@@ -195,8 +193,7 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   for (size_t r : resetting) {
     Status s = GenerateScenario(config().scenario, next_seeds_[ids[r]], &scenarios_[r]);
     if (!s.ok())
-      return Status(s.code(), "autoreset of env " + std::to_string(ids[r]) + ": " + s.message(),
-                    s.field());
+      return s.WithMessage("autoreset of env " + std::to_string(ids[r]) + ": " + s.message());
   }
   for (size_t r : resetting) TakeNextSeed(ids[r]);
 

@@ -31,6 +31,15 @@ TEST_CASE("A status is about no field unless it is given one") {
     CHECK(about.field() == "make.shared_memory_slots");
     CHECK(plain.field().empty());  // a copy: the original is unchanged
   }
+  SECTION("WithMessage keeps the code and field and replaces the message") {
+    const Status about = plain.WithField("make.shared_memory_slots");
+    const Status more = about.WithMessage("pool 3: no room in /dev/shm");
+    CHECK(more.code() == StatusCode::kUnavailable);
+    CHECK(more.message() == "pool 3: no room in /dev/shm");
+    CHECK(more.field() == "make.shared_memory_slots");
+    CHECK(about.message() == "no room in /dev/shm");  // a copy: the original is unchanged
+    CHECK(Status::Ok().WithMessage("ignored").message().empty());
+  }
   SECTION("an OK status stays OK and about nothing") {
     const Status ok = Status::Ok().WithField("make.shared_memory_slots");
     CHECK(ok.ok());
