@@ -111,7 +111,9 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
   const size_t n = ids.size();
   if (!rs.seeds.empty() && rs.use_scenario_set) {
-    return Status(StatusCode::kInvalidArgument, "reset: give seeds or scenario_set, not both");
+    // The set's indices choose the seeds, so the seeds are the field to drop.
+    return Status(StatusCode::kInvalidArgument, "seeds: give seeds or a scenario_set, not both",
+                  "seeds");
   }
   if (!rs.seeds.empty() && rs.seeds.size() != n) {
     return InvalidField("seeds.size", rs.seeds.size(),
@@ -176,8 +178,11 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   for (size_t b = 0; b < n; ++b) {
     const Env& env = *envs_[ids[b]];
     if (!env.started()) {
+      // Named by its place in env_ids where the request listed them; a step of the whole pool
+      // names no field, since the request has none that holds the env.
       return Status(StatusCode::kFailedPrecondition,
-                    "env " + std::to_string(ids[b]) + " has not been reset");
+                    "env " + std::to_string(ids[b]) + " has not been reset",
+                    env_ids.empty() ? "" : "env_ids[" + std::to_string(b) + "]");
     }
     Status s = env.ValidateActions(actions + b * per_env, static_cast<int>(b));
     if (!s.ok()) return s.WithMessage(s.message() + " (env " + std::to_string(ids[b]) + ")");

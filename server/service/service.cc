@@ -320,7 +320,9 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
         ATCSIM_RETURN_IF_ERROR(ParseScenarioSet(req.scenario_set(), &spec.scenario_set));
         spec.scenario_indices.assign(req.scenario_indices().begin(), req.scenario_indices().end());
       } else if (req.scenario_indices_size() > 0) {
-        return Status(StatusCode::kInvalidArgument, "reset.scenario_indices needs scenario_set");
+        return Status(StatusCode::kInvalidArgument,
+                      "scenario_indices: give them with a scenario_set (train, validation, test)",
+                      "scenario_indices");
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
       ATCSIM_RETURN_IF_ERROR(CheckReplySlot(request, *entry));

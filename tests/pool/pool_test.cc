@@ -108,7 +108,12 @@ TEST_CASE("Pool calls are all-or-nothing") {
   REQUIRE(Pool::Create(Config("SA", 5), 4, {}, 7, false, &pool).ok());
   BatchResult r;
   std::vector<float> a(4 * 5 * 2, -1.0f);
-  CHECK(pool->Step({}, a.data(), a.size(), &tp, &r).code() == StatusCode::kFailedPrecondition);
+  const Status whole = pool->Step({}, a.data(), a.size(), &tp, &r);
+  CHECK(whole.code() == StatusCode::kFailedPrecondition);
+  CHECK(whole.field().empty());  // the request holds no field that names the env
+  const Status listed = pool->Step({2, 1}, a.data(), 2 * 5 * 2, &tp, &r);
+  CHECK(listed.message() == "env 2 has not been reset");
+  CHECK(listed.field() == "env_ids[0]");
   REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
   const std::vector<float> obs = r.obs.ToVector();
   SECTION("one bad action refuses the batch") {
@@ -139,7 +144,19 @@ TEST_CASE("Pool calls are all-or-nothing") {
   SECTION("reset with the wrong number of seeds") {
     ResetSpec rs;
     rs.seeds = {1, 2};
-    CHECK_THAT(pool->Reset({}, rs, &tp, &r).message(), Catch::Contains("seeds.size=2"));
+    const Status s = pool->Reset({}, rs, &tp, &r);
+    CHECK_THAT(s.message(), Catch::Contains("seeds.size=2"));
+    CHECK(s.field() == "seeds.size");
+  }
+  SECTION("reset with seeds and a scenario set") {
+    ResetSpec rs;
+    rs.seeds = {1, 2, 3, 4};
+    rs.use_scenario_set = true;
+    rs.scenario_indices = {0, 1, 2, 3};
+    const Status s = pool->Reset({}, rs, &tp, &r);
+    CHECK(s.code() == StatusCode::kInvalidArgument);
+    CHECK(s.field() == "seeds");
+    CHECK_THAT(s.message(), Catch::Contains("not both"));
   }
   SECTION("reset to an index past the test set") {
     ResetSpec rs;

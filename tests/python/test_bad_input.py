@@ -103,6 +103,32 @@ def test_unknown_pool_and_env_ids(conn):
     still_works(conn, pool, 0)
 
 
+def test_bad_resets(conn):
+    pool, twin = make_pool(conn), make_pool(conn)  # the same seed: the same scenarios
+    for reset, code, fragment, field in [
+            (dict(seeds=[1]), "INVALID_ARGUMENT", "seeds.size=1", "seeds.size"),
+            (dict(seeds=[1, 2], scenario_set="test", scenario_indices=[0, 1]), "INVALID_ARGUMENT",
+             "not both", "seeds"),
+            (dict(scenario_indices=[0, 1]), "INVALID_ARGUMENT", "scenario_set",
+             "scenario_indices"),
+            (dict(scenario_set="holdout", scenario_indices=[0, 1]), "INVALID_ARGUMENT",
+             "scenario_set=holdout", "scenario_set"),
+            (dict(scenario_set="test", scenario_indices=[0]), "INVALID_ARGUMENT",
+             "scenario_indices.size=1", "scenario_indices.size"),
+            (dict(scenario_set="test", scenario_indices=[0, 10**9]), "INVALID_ARGUMENT",
+             "scenario_indices[1]", "scenario_indices[1]"),
+            (dict(env_ids=[0, 2]), "NOT_FOUND", "env_ids[1]=2", "env_ids[1]")]:
+        expect_error(lambda: conn.call("reset", pb.ResetRequest(pool_id=pool, **reset)), code,
+                     fragment, field=field)
+    # None of them reset anything: the pool steps on exactly as its untouched twin does.
+    actions = np.full((2, 5, 2), 0.5, np.float32)
+    for _ in range(3):
+        out = conn.call("step", step_request(pool, actions))
+        want = conn.call("step", step_request(twin, actions))
+        assert out.obs.data == want.obs.data
+    still_works(conn, pool, 12)
+
+
 def test_wrong_shape_and_dtype(conn):
     pool = make_pool(conn)
     expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 1)))),
@@ -113,7 +139,8 @@ def test_wrong_shape_and_dtype(conn):
                  field="actions.dtype")
     req = step_request(pool, np.zeros((2, 5, 2)))
     req.actions.data = req.actions.data[:-4]
-    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.data.size")
+    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.data.size",
+                 field="actions.data.size")
     still_works(conn, pool, 0)
 
 
@@ -178,7 +205,9 @@ def test_step_before_reset(conn):
     made = conn.call("make", pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=5),
                                             num_envs=2))
     expect_error(lambda: conn.call("step", step_request(made.pool_id, np.zeros((2, 5, 2)))),
-                 "FAILED_PRECONDITION", "has not been reset")
+                 "FAILED_PRECONDITION", "has not been reset", field="")
+    expect_error(lambda: conn.call("step", step_request(made.pool_id, np.zeros((1, 5, 2)), [1])),
+                 "FAILED_PRECONDITION", "env 1 has not been reset", field="env_ids[0]")
 
 
 def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(small_server):
