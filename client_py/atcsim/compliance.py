@@ -285,6 +285,36 @@ def refused_steps_change_nothing(session: Session) -> None:
 
 
 @check
+def refused_resets_change_nothing(session: Session) -> None:
+    conn = session.connection()
+    config = {"env": "SA", "num_aircraft": 5}
+    a, b = (session.pool(conn, config, 2, seeds=[4, 5], shared_memory=False) for _ in range(2))
+    a.reset(), b.reset()
+    good = np.zeros((2, 5, a.spec.action_dim), np.float32)
+    a.step(good), b.step(good)  # mid-episode, so that a reset would show
+
+    def reset_raw(**fields):
+        return conn.call("reset", pb.ResetRequest(pool_id=a.pool_id, **fields))
+
+    for fields, code, field, what in [
+            (dict(seeds=[1]), "INVALID_ARGUMENT", "seeds.size", "one seed for two envs"),
+            (dict(env_ids=[0, 2]), "NOT_FOUND", "env_ids[1]", "an env id past the pool"),
+            (dict(scenario_set="holdout", scenario_indices=[0, 1]), "INVALID_ARGUMENT",
+             "scenario_set", "an unknown scenario set"),
+            (dict(scenario_set="test", scenario_indices=[0]), "INVALID_ARGUMENT",
+             "scenario_indices.size", "one scenario index for two envs"),
+            (dict(scenario_indices=[0, 1]), "INVALID_ARGUMENT", "scenario_indices",
+             "scenario indices without a set"),
+            (dict(seeds=[1, 2], scenario_set="test", scenario_indices=[0, 1]),
+             "INVALID_ARGUMENT", "seeds", "seeds and a scenario set")]:
+        expect_refusal(lambda: reset_raw(**fields), code, field, what)
+    for k in range(3):
+        after_a, after_b = copy_batch(a.step(good)), copy_batch(b.step(good))
+        require(same_bits(after_a, after_b), f"after the refusals, step {k} differs from the "
+                "twin pool's: a refused reset changed the pool")
+
+
+@check
 def pools_belong_to_their_client_and_close(session: Session) -> None:
     mine, theirs = session.connection(), session.connection()
     pool = session.pool(mine, {"env": "SA", "num_aircraft": 4}, 1, shared_memory=False)

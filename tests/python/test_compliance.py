@@ -145,6 +145,8 @@ BROKEN = [
     ("same_seeds_give_the_same_bits_in_every_layout", inline_observations_nudged),
     ("refused_steps_change_nothing", refusals_as_ok),
     ("refused_steps_change_nothing", EveryOtherStepNudged()),
+    ("refused_resets_change_nothing", refusals_as_ok),
+    ("refused_resets_change_nothing", EveryOtherStepNudged()),
     ("pools_belong_to_their_client_and_close", refusals_as_ok),
     ("finished_episodes_autoreset_on_the_next_step", episodes_dropped),
     ("caps_and_bad_configs_are_refused", fields_dropped),
