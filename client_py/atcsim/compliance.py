@@ -110,6 +110,24 @@ def same_bits(a: Dict[str, np.ndarray], b: Dict[str, np.ndarray]) -> bool:
                and a[k].tobytes() == b[k].tobytes() for k in BATCH_ARRAYS)
 
 
+def twin_pools(session: Session):
+    """Two pools of one seed on one new connection, reset: what a refused request must leave
+    alike. Returns the connection, both pools and all-zero actions for either."""
+    conn = session.connection()
+    config = {"env": "SA", "num_aircraft": 5}
+    a, b = (session.pool(conn, config, 2, seeds=[4, 5], shared_memory=False) for _ in range(2))
+    a.reset(), b.reset()
+    return conn, a, b, np.zeros((2, 5, a.spec.action_dim), np.float32)
+
+
+def require_twins_agree(a: RemotePool, b: RemotePool, actions, refused: str) -> None:
+    """Steps both twins three times; each step must give the same bits in both."""
+    for k in range(3):
+        after_a, after_b = copy_batch(a.step(actions)), copy_batch(b.step(actions))
+        require(same_bits(after_a, after_b), f"after the refusals, step {k} differs from the "
+                f"twin pool's: a refused {refused} changed the pool")
+
+
 CHECKS: Dict[str, Callable[[Session], None]] = {}
 
 
@@ -249,11 +267,7 @@ def same_seeds_give_the_same_bits_in_every_layout(session: Session) -> None:
 
 @check
 def refused_steps_change_nothing(session: Session) -> None:
-    conn = session.connection()
-    config = {"env": "SA", "num_aircraft": 5}
-    a, b = (session.pool(conn, config, 2, seeds=[4, 5], shared_memory=False) for _ in range(2))
-    a.reset(), b.reset()
-    good = np.zeros((2, 5, a.spec.action_dim), np.float32)
+    conn, a, b, good = twin_pools(session)
     bad_value = good.copy()
     bad_value[1, 3, -1] = np.nan
     out_of_bounds = good.copy()
@@ -278,19 +292,12 @@ def refused_steps_change_nothing(session: Session) -> None:
                    "an env id past the pool")
     expect_refusal(lambda: step_raw(good, env_ids=[1, 1]), "INVALID_ARGUMENT", "env_ids[1]",
                    "an env id given twice")
-    for k in range(3):
-        after_a, after_b = copy_batch(a.step(good)), copy_batch(b.step(good))
-        require(same_bits(after_a, after_b), f"after the refusals, step {k} differs from the "
-                "twin pool's: a refused step changed the pool")
+    require_twins_agree(a, b, good, "step")
 
 
 @check
 def refused_resets_change_nothing(session: Session) -> None:
-    conn = session.connection()
-    config = {"env": "SA", "num_aircraft": 5}
-    a, b = (session.pool(conn, config, 2, seeds=[4, 5], shared_memory=False) for _ in range(2))
-    a.reset(), b.reset()
-    good = np.zeros((2, 5, a.spec.action_dim), np.float32)
+    conn, a, b, good = twin_pools(session)
     a.step(good), b.step(good)  # mid-episode, so that a reset would show
 
     def reset_raw(**fields):
@@ -308,10 +315,7 @@ def refused_resets_change_nothing(session: Session) -> None:
             (dict(seeds=[1, 2], scenario_set="test", scenario_indices=[0, 1]),
              "INVALID_ARGUMENT", "seeds", "seeds and a scenario set")]:
         expect_refusal(lambda: reset_raw(**fields), code, field, what)
-    for k in range(3):
-        after_a, after_b = copy_batch(a.step(good)), copy_batch(b.step(good))
-        require(same_bits(after_a, after_b), f"after the refusals, step {k} differs from the "
-                "twin pool's: a refused reset changed the pool")
+    require_twins_agree(a, b, good, "reset")
 
 
 @check
