@@ -24,6 +24,7 @@ from atcsim._proto import pb
 from atcsim.connection import PROTOCOL_VERSION, Connection
 from atcsim.errors import AtcsimError
 from atcsim.remote_pool import Batch, RemotePool, endpoint_is_local
+from atcsim.spec import config_to_proto
 
 # The envs every v1 server serves.
 REQUIRED_ENVS = ("SA", "PA", "PL5", "PL20", "RE")
@@ -118,6 +119,16 @@ def twin_pools(session: Session):
     a, b = (session.pool(conn, config, 2, seeds=[4, 5], shared_memory=False) for _ in range(2))
     a.reset(), b.reset()
     return conn, a, b, np.zeros((2, 5, a.spec.action_dim), np.float32)
+
+
+def step_request(pool: RemotePool, actions: np.ndarray, dtype: int = pb.FLOAT32,
+                 env_ids: Sequence[int] = ()) -> "pb.StepRequest":
+    """A step of ``pool`` as a message of its own, whatever is wrong with the actions' shape or
+    dtype (the client's own step path would refuse some of those before sending)."""
+    req = pb.StepRequest(pool_id=pool.pool_id, env_ids=list(env_ids))
+    req.actions.dtype, req.actions.data = dtype, actions.astype("<f4").tobytes()
+    req.actions.shape[:] = actions.shape
+    return req
 
 
 def require_twins_agree(a: RemotePool, b: RemotePool, actions, refused: str) -> None:
@@ -275,10 +286,7 @@ def refused_steps_change_nothing(session: Session) -> None:
     name = a.spec.action_names[-1]
 
     def step_raw(actions, dtype=pb.FLOAT32, env_ids=()):
-        req = pb.StepRequest(pool_id=a.pool_id, env_ids=list(env_ids))
-        req.actions.dtype, req.actions.data = dtype, actions.astype("<f4").tobytes()
-        req.actions.shape[:] = actions.shape
-        return conn.call("step", req)
+        return conn.call("step", step_request(a, actions, dtype, env_ids))
 
     expect_refusal(lambda: step_raw(good[:, :4]), "INVALID_ARGUMENT", "actions.shape",
                    "actions of the wrong shape")
@@ -316,6 +324,43 @@ def refused_resets_change_nothing(session: Session) -> None:
              "INVALID_ARGUMENT", "seeds", "seeds and a scenario set")]:
         expect_refusal(lambda: reset_raw(**fields), code, field, what)
     require_twins_agree(a, b, good, "reset")
+
+
+@check
+def bad_reply_slots_are_refused(session: Session) -> None:
+    conn, a, b, good = twin_pools(session)  # pools made without reply slots
+
+    def with_slot(kind, message, slot):
+        return lambda: conn.recv(conn.send(kind, message, reply_slot=slot))
+
+    # A close among them: refused, it must leave the pool open (the twins step on below).
+    for kind, message in [("hello", pb.HelloRequest()), ("stats", pb.StatsRequest()),
+                          ("close", pb.CloseRequest(pool_id=a.pool_id))]:
+        expect_refusal(with_slot(kind, message, 0), "INVALID_ARGUMENT", "reply_slot",
+                       f"a reply slot on a {kind} request")
+    expect_refusal(with_slot("reset", pb.ResetRequest(pool_id=a.pool_id), 0),
+                   "INVALID_ARGUMENT", "reply_slot", "a reset naming a slot of a pool without any")
+    expect_refusal(with_slot("step", step_request(a, good), 0), "INVALID_ARGUMENT",
+                   "reply_slot", "a step naming a slot of a pool without any")
+    if "shared_memory" in hello(conn).capabilities:
+        # Made by hand: nothing here maps the object, so the client may be on another machine.
+        make = pb.MakeRequest(config=config_to_proto({"env": "SA", "num_aircraft": 3}),
+                              num_envs=1, shared_memory_slots=2)
+        try:
+            pool_id = conn.call("make", make).pool_id
+        except AtcsimError as error:  # no room on the server's machine: nothing to check
+            require(error.code in ("RESOURCE_EXHAUSTED", "UNAVAILABLE")
+                    and error.field == "make.shared_memory_slots",
+                    f"a pool of 2 reply slots: {error.code} about {error.field!r} "
+                    f"({error.message})")
+        else:
+            try:
+                expect_refusal(with_slot("reset", pb.ResetRequest(pool_id=pool_id), 2),
+                               "INVALID_ARGUMENT", "reply_slot", "slot 2 of a pool of 2 slots")
+                conn.call("reset", pb.ResetRequest(pool_id=pool_id))  # and without one it works
+            finally:
+                conn.call("close", pb.CloseRequest(pool_id=pool_id))
+    require_twins_agree(a, b, good, "reply slot")
 
 
 @check

@@ -147,6 +147,8 @@ BROKEN = [
     ("refused_steps_change_nothing", EveryOtherStepNudged()),
     ("refused_resets_change_nothing", refusals_as_ok),
     ("refused_resets_change_nothing", EveryOtherStepNudged()),
+    ("bad_reply_slots_are_refused", refusals_as_ok),
+    ("bad_reply_slots_are_refused", EveryOtherStepNudged()),
     ("pools_belong_to_their_client_and_close", refusals_as_ok),
     ("finished_episodes_autoreset_on_the_next_step", episodes_dropped),
     ("caps_and_bad_configs_are_refused", fields_dropped),

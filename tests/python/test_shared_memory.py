@@ -208,11 +208,12 @@ def test_bad_reply_slots_are_refused_and_change_nothing(server):
         request_id = conn.send_encoded(pool._step_encoder, actions.tobytes(), slot)
         with pytest.raises(atcsim.AtcsimError) as refused:
             conn.recv(request_id)
-        assert refused.value.code == "INVALID_ARGUMENT"
+        assert (refused.value.code, refused.value.field) == ("INVALID_ARGUMENT", "reply_slot")
         assert f"reply_slot={slot}" in refused.value.message and why in refused.value.message
     request_id = conn.send("stats", pb.StatsRequest(), reply_slot=0)
-    with pytest.raises(atcsim.AtcsimError, match="reset and step requests only"):
+    with pytest.raises(atcsim.AtcsimError, match="reset and step requests only") as refused:
         conn.recv(request_id)
+    assert refused.value.field == "reply_slot"
     for _ in range(3):
         assert_same(shared.step(actions), socket.step(actions))
     shared.close()
