@@ -168,8 +168,8 @@ class StealClock:
     """The share of the CPU time this machine's threads wanted that its hypervisor gave to other
     guests instead, since construction: /proc/stat's "steal" ticks over steal plus busy ticks
     (every CPU together; idle and iowait ticks left out, since an idle vCPU has nothing to lose).
-    On this project's 2-vCPU VM a 64-env cell's agent-steps/s fell as it rose (README, "The
-    VM's slow phases are the host's steal time")."""
+    On this project's 2-vCPU VM a 64-env cell's agent-steps/s fell as it rose (docs/benchmarks.md,
+    "Much of the VM's slow phases is the host's steal time")."""
 
     PATH = "/proc/stat"
 
