@@ -317,37 +317,60 @@ class StubSocket:
         return next(self._replies)
 
 
-def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS[1]):
-    """The Python client's own work per single-env step, in a hot loop with the socket replaced
-    by StubSocket (a reply recorded from the server, its id rewritten per request): the whole
-    vector_env.step, the connection's send and receive (spliced request, parsed reply, no
-    decode) and the parse alone, in microseconds (best of ``repeats`` loops of ``number``)."""
-    env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
-                            endpoint=endpoint, seed=1, shared_memory=False)
-    try:
-        env.reset()
-        pool, connection = env._pool, env._connection
-        actions = np.random.default_rng(0).uniform(-1, 1, env.action_space.shape).astype(
-            np.float32)
+class StubbedConnection:
+    """An env's connection with its socket swapped for a StubSocket that replays the reply to
+    one real step of ``actions`` (its id rewritten for each of a cycle of 1 000 request ids);
+    ``restore()`` puts the real socket back for the env's close."""
+
+    def __init__(self, env, actions):
+        self.connection = connection = env._connection
         frames = take_raw_reply(env, actions)
         assert len(frames) == 1, "a single-env reply is one frame"
         reply = pb.Response()
         reply.ParseFromString(frames[0])
-        first = next(connection._ids)
+        self.first = first = next(connection._ids)
         ids = range(first, first + 1000)
-        replies = []
+        self.replies = []
         for request_id in ids:
             reply.request_id = request_id
-            replies.append(StubFrame(reply.SerializeToString()))
-        socket, connection._socket = connection._socket, StubSocket(replies)
+            self.replies.append(StubFrame(reply.SerializeToString()))
+        self.socket, connection._socket = connection._socket, StubSocket(self.replies)
         connection._ids = itertools.cycle(ids)
+
+    def restore(self):
+        self.connection._socket = self.socket
+        self.connection._ids = itertools.count(self.first + 1000)
+
+
+def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS[1]):
+    """The Python client's own work per single-env step, in a hot loop with the socket replaced
+    by StubSocket (a reply recorded from the server, its id rewritten per request): the whole
+    vector_env.step, the connection's send and receive (spliced request, parsed reply, no
+    decode), the parse alone, and the whole parallel_env.step of the same env (its dicts of 20
+    agents), in microseconds (best of ``repeats`` loops of ``number``)."""
+    config = {"env": "SA", "num_aircraft": 20, "num_neighbours": 4}
+    env = atcsim.vector_env(config, 1, endpoint=endpoint, seed=1, shared_memory=False)
+    agents = None
+    stubbed = []
+    try:
+        agents = atcsim.parallel_env(config, endpoint=endpoint, seed=1, shared_memory=False)
+        env.reset()
+        agents.reset()
+        pool, connection = env._pool, env._connection
+        actions = np.random.default_rng(0).uniform(-1, 1, env.action_space.shape).astype(
+            np.float32)
+        stubbed.append(StubbedConnection(env, actions))
+        # A step of every agent, mid-episode: the replayed reply keeps all 20 in play.
+        stubbed.append(StubbedConnection(agents, actions))
+        by_agent = {a: actions[0, i] for i, a in enumerate(agents.possible_agents)}
         encoder, data = pool._step_encoder, actions.tobytes()
-        stub = StubSocket(replies[:1])
+        stub = StubSocket(stubbed[0].replies[:1])
         loops = {
             "vector_env.step": lambda: env.step(actions),
             "connection send + receive": lambda: connection.recv_with_frames(
                 connection.send_encoded(encoder, data)),
             "reply parse alone": lambda: pb.Response().ParseFromString(stub.recv().bytes),
+            "parallel_env.step": lambda: agents.step(by_agent),
         }
         best = dict.fromkeys(loops, float("inf"))
         try:
@@ -358,11 +381,13 @@ def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS
                         loop()
                     best[label] = min(best[label], (time.perf_counter_ns() - t0) / number / 1e3)
         finally:
-            connection._socket = socket
-            connection._ids = itertools.count(first + 1000)
+            for s in stubbed:
+                s.restore()
         return best
     finally:
         env.close()
+        if agents is not None:
+            agents.close()
 
 
 def interleaved(runners, iterations, block=250):
@@ -618,8 +643,9 @@ def main():
         # What of the round trip is the client's own Python, without the socket: the part the
         # floors above cannot separate from its cold caches.
         work = client_work(server.endpoint)
-        print(" the client's own work per single-env step, in a hot loop with the socket replaced "
-              "by a stub that replays a recorded reply (best of %d x %d):" % CLIENT_WORK_LOOPS)
+        print(" the client's own work per single-env step (20 aircraft), in a hot loop with the "
+              "socket replaced by a stub that replays a recorded reply (best of %d x %d):"
+              % CLIENT_WORK_LOOPS)
         for label, us in work.items():
             print(f"  {label:<26} {us:7.1f} us   ({us / sleeping_echo_us:4.2f}x the sleeping "
                   f"client's raw echo)")

@@ -28,13 +28,14 @@ bench = load_bench_script("client_bench")
 
 def test_client_work_steps_the_stub_only_and_closes_through_the_real_socket(server):
     work = bench.client_work(server.endpoint, number=50, repeats=2)
-    assert list(work) == ["vector_env.step", "connection send + receive", "reply parse alone"]
+    assert list(work) == ["vector_env.step", "connection send + receive", "reply parse alone",
+                          "parallel_env.step"]
     assert all(math.isfinite(us) and us > 0 for us in work.values())
     with Connection(server.endpoint) as conn:
         stats = conn.call("stats", pb.StatsRequest())
-    # One real step (the reply the stub replays); the timed ones never left the process; the
-    # pool was closed over the real socket again.
-    assert stats.env_steps == 1
+    # One real step for each env (the reply its stub replays); the timed ones never left the
+    # process; both pools were closed over the real socket again.
+    assert stats.env_steps == 2
     assert stats.pools == 0
 
 

@@ -87,3 +87,48 @@ def test_reset_to_a_test_scenario_is_reproducible(server):
     b, _ = env.reset(options={"scenario_set": "test", "scenario_index": 3})
     assert all(np.array_equal(a[k], b[k]) for k in a)
     env.close()
+
+
+def test_every_form_of_action_steps_as_its_joint_action_does(server):
+    """Arrays, lists, tuples, scalars that broadcast, a mix of them, and a subset of the agents
+    in any order: each step must give what the batched path gives for the same joint action."""
+    config = {"env": "SA", "num_aircraft": 6, "num_neighbours": 2}
+    env = atcsim.parallel_env(config, endpoint=server.endpoint)
+    twin = atcsim.vector_env(config, 1, endpoint=server.endpoint)
+    env.reset(seed=5)
+    twin.reset(seed=5)
+    rng = np.random.default_rng(0)
+    none = env.spec.no_action()
+    forms = [lambda a: a, lambda a: a.tolist(), lambda a: tuple(a.tolist()),
+             lambda a: float(a[0]), lambda a: a if rng.random() < 0.5 else float(a[1])]
+    for k in range(60):
+        if not env.agents:
+            break
+        agents = list(env.agents)
+        if k % 3 == 2:  # a subset, out of order: the others take no action
+            agents = [agents[i] for i in rng.permutation(len(agents))[:max(1, len(agents) // 2)]]
+        drawn = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in agents}
+        form = forms[k % len(forms)]
+        actions = {a: form(v) for a, v in drawn.items()}
+        joint = np.tile(none, (1, 6, 1))
+        for a, value in actions.items():
+            joint[0, env._index[a]] = np.asarray(value, dtype=np.float32)
+        live = list(env.agents)
+        obs, rewards, _, truncations, infos = env.step(actions)
+        t_obs, t_reward, t_term, t_trunc, _ = twin.step(joint)
+        assert list(obs) == live
+        for a in live:
+            i = env._index[a]
+            assert np.array_equal(obs[a], t_obs[0, i])
+            assert rewards[a] == float(t_reward[0, i]) and type(rewards[a]) is float
+            assert truncations[a] is bool(t_trunc[0, i])
+            assert infos[a]["terminal"] is bool(t_term[0, i])
+    with pytest.raises(KeyError, match="unknown agent 'aircraft_9'"):
+        env.step({"aircraft_9": np.zeros(2, np.float32)})
+    if env.agents:
+        with pytest.raises(ValueError):
+            env.step({a: np.zeros(3, np.float32) for a in env.agents})  # one value too many
+        env.step({a: none for a in env.agents})  # refused before sending: still in step
+        twin.step(np.tile(none, (1, 6, 1)))
+    env.close()
+    twin.close()
