@@ -212,13 +212,16 @@ class Batch:
                     env_ids: np.ndarray) -> "Batch":
         """A batch whose arrays are the fields of a packed blob viewed as one record (plain
         ndarrays even where the record is of a subclass)."""
-        field = np.asarray if type(record) is not np.ndarray else (lambda a: a)
-        return Batch(env_ids, field(record["obs"]), field(record["reward"]),
-                     field(record["terminated"]), field(record["truncated"]),
-                     field(record["active"]), field(record["present"]),
-                     field(record["autoreset"]),
+        if type(record) is not np.ndarray:
+            # One plain view for all the fields. Each field's base is that view, and the view's
+            # the record (numpy stops collapsing a chain of views where the type changes),
+            # which holds the slot while any of them lives.
+            record = record.view(np.ndarray)
+        return Batch(env_ids, record["obs"], record["reward"], record["terminated"],
+                     record["truncated"], record["active"], record["present"],
+                     record["autoreset"],
                      [metrics_to_dict(m) for m in b.episodes] if len(b.episodes) else [],
-                     field(record["state"]) if layout.with_state else None)
+                     record["state"] if layout.with_state else None)
 
     @staticmethod
     def decode_packed(b: "pb.Batch", layout: PackedLayout, env_ids: np.ndarray,
