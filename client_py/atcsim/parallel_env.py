@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any, Dict, Optional
 
 import numpy as np
@@ -51,11 +50,12 @@ class AtcsimParallelEnv(ParallelEnv):
         self._act_space = self.spec.action_space()
         self.state_array: Optional[np.ndarray] = None  # [A, 4] when with_state
 
-    @functools.lru_cache(maxsize=None)
+    # The same space object for every agent and call, as PettingZoo asks, without its
+    # lru_cache idiom: a cache on the method would hold every env (and its private server)
+    # that ever answered, until the interpreter exits.
     def observation_space(self, agent):
         return self._obs_space if agent in self._index else None
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent):
         return self._act_space if agent in self._index else None
 

@@ -132,3 +132,17 @@ def test_every_form_of_action_steps_as_its_joint_action_does(server):
         twin.step(np.tile(none, (1, 6, 1)))
     env.close()
     twin.close()
+
+
+def test_an_env_dropped_without_close_stops_its_private_server():
+    import gc
+    import weakref
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 4})
+    process = env._server.process
+    assert env.observation_space("aircraft_0") is env.observation_space("aircraft_0")
+    assert env.action_space("aircraft_1") is env.action_space("aircraft_1")
+    alive = weakref.ref(env)
+    del env
+    gc.collect()
+    assert alive() is None  # nothing (no method cache) holds it
+    assert process.wait(timeout=10) == 0
