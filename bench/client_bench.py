@@ -373,18 +373,16 @@ def client_work(endpoint, repeats=CLIENT_WORK_LOOPS[0], number=CLIENT_WORK_LOOPS
             "parallel_env.step": lambda: agents.step(by_agent),
         }
         best = dict.fromkeys(loops, float("inf"))
-        try:
-            for _ in range(repeats):
-                for label, loop in loops.items():
-                    t0 = time.perf_counter_ns()
-                    for _ in range(number):
-                        loop()
-                    best[label] = min(best[label], (time.perf_counter_ns() - t0) / number / 1e3)
-        finally:
-            for s in stubbed:
-                s.restore()
+        for _ in range(repeats):
+            for label, loop in loops.items():
+                t0 = time.perf_counter_ns()
+                for _ in range(number):
+                    loop()
+                best[label] = min(best[label], (time.perf_counter_ns() - t0) / number / 1e3)
         return best
     finally:
+        for s in stubbed:  # the real sockets back, so that the pools close on the server
+            s.restore()
         env.close()
         if agents is not None:
             agents.close()

@@ -358,8 +358,9 @@ def bad_reply_slots_are_refused(session: Session) -> None:
                 expect_refusal(with_slot("reset", pb.ResetRequest(pool_id=pool_id), 2),
                                "INVALID_ARGUMENT", "reply_slot", "slot 2 of a pool of 2 slots")
                 conn.call("reset", pb.ResetRequest(pool_id=pool_id))  # and without one it works
-            finally:
-                conn.call("close", pb.CloseRequest(pool_id=pool_id))
+            finally:  # as Session.close: a failing close must not hide what failed before
+                with contextlib.suppress(Exception):
+                    conn.call("close", pb.CloseRequest(pool_id=pool_id))
     require_twins_agree(a, b, good, "reply slot")
 
 
