@@ -209,3 +209,33 @@ def test_server_ab_names_a_missing_binary(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 2
     assert f"{missing}: no such file" in run.stderr
+
+
+def test_round_trip_split_times_every_piece_and_closes_its_pool(server):
+    split = load_bench_script("round_trip_split")
+    echo, echo_endpoint = bench.start_echo()
+    try:
+        figures, payload = split.measure(server.endpoint, echo_endpoint, 250)
+    finally:
+        echo.kill()
+        echo.wait()
+    assert list(figures) == ["vector_env.step", "raw zmq echo", "vector_env.step, warm"]
+    assert payload > 1000  # a single env's reply, at M = 20
+    for pieces in figures.values():
+        assert list(pieces) == list(split.PIECES)
+        assert all(math.isfinite(us) and us >= 0 for us in pieces.values())
+    with Connection(server.endpoint) as conn:
+        stats = conn.call("stats", pb.StatsRequest())
+    assert stats.pools == 0  # closed through the real socket again
+    # 2 blocks of 250 steps (the first warm-up), the stub's recorded step, the reply size's.
+    assert stats.env_steps == 2 * 250 + 2
+
+
+def test_round_trip_split_prints_its_table():
+    out = subprocess.run([sys.executable, str(REPO / "bench" / "round_trip_split.py"),
+                          "--iterations", "250"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "medians of 250 round trips each, in blocks of 250" in out
+    for label in ("vector_env.step", "raw zmq echo", "vector_env.step, warm"):
+        assert re.search(rf"\n  {re.escape(label)} +" + r" +".join([r"\d+\.\d"] * 4) + "\n", out)
+    assert re.search(r"host steal during the run: (\d+%|n/a) of the CPU time wanted", out)
