@@ -121,11 +121,13 @@ def twin_pools(session: Session):
     return conn, a, b, np.zeros((2, 5, a.spec.action_dim), np.float32)
 
 
-def step_request(pool: RemotePool, actions: np.ndarray, dtype: int = pb.FLOAT32,
-                 env_ids: Sequence[int] = ()) -> "pb.StepRequest":
-    """A step of ``pool`` as a message of its own, whatever is wrong with the actions' shape or
-    dtype (the client's own step path would refuse some of those before sending)."""
-    req = pb.StepRequest(pool_id=pool.pool_id, env_ids=list(env_ids))
+def step_request(pool_id: int, actions, env_ids: Sequence[int] = (),
+                 dtype: int = pb.FLOAT32) -> "pb.StepRequest":
+    """A step of pool ``pool_id`` as a message of its own, the actions' bytes as float32 under
+    the given dtype tag, whatever is wrong with their shape, dtype or ids (the client's own step
+    path would refuse some of those before sending)."""
+    actions = np.asarray(actions)
+    req = pb.StepRequest(pool_id=pool_id, env_ids=list(env_ids))
     req.actions.dtype, req.actions.data = dtype, actions.astype("<f4").tobytes()
     req.actions.shape[:] = actions.shape
     return req
@@ -286,7 +288,7 @@ def refused_steps_change_nothing(session: Session) -> None:
     name = a.spec.action_names[-1]
 
     def step_raw(actions, dtype=pb.FLOAT32, env_ids=()):
-        return conn.call("step", step_request(a, actions, dtype, env_ids))
+        return conn.call("step", step_request(a.pool_id, actions, env_ids, dtype))
 
     expect_refusal(lambda: step_raw(good[:, :4]), "INVALID_ARGUMENT", "actions.shape",
                    "actions of the wrong shape")
@@ -340,7 +342,7 @@ def bad_reply_slots_are_refused(session: Session) -> None:
                        f"a reply slot on a {kind} request")
     expect_refusal(with_slot("reset", pb.ResetRequest(pool_id=a.pool_id), 0),
                    "INVALID_ARGUMENT", "reply_slot", "a reset naming a slot of a pool without any")
-    expect_refusal(with_slot("step", step_request(a, good), 0), "INVALID_ARGUMENT",
+    expect_refusal(with_slot("step", step_request(a.pool_id, good), 0), "INVALID_ARGUMENT",
                    "reply_slot", "a step naming a slot of a pool without any")
     if "shared_memory" in hello(conn).capabilities:
         # Made by hand: nothing here maps the object, so the client may be on another machine.

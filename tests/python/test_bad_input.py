@@ -10,6 +10,7 @@ import zmq
 
 import atcsim
 from atcsim._proto import pb
+from atcsim.compliance import step_request  # the suite's: a step whatever is wrong with it
 from atcsim.connection import PROTOCOL_VERSION, Connection
 
 
@@ -31,15 +32,6 @@ def make_pool(conn, env="SA", aircraft=5, envs=2):
                                             num_envs=envs, base_seed=1))
     conn.call("reset", pb.ResetRequest(pool_id=made.pool_id))
     return made.pool_id
-
-
-def step_request(pool_id, actions, env_ids=()):
-    req = pb.StepRequest(pool_id=pool_id, env_ids=list(env_ids))
-    a = np.ascontiguousarray(actions, dtype="<f4")
-    req.actions.dtype = pb.FLOAT32
-    req.actions.shape[:] = a.shape
-    req.actions.data = a.tobytes()
-    return req
 
 
 def still_works(conn, pool_id, steps_before):
