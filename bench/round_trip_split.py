@@ -48,22 +48,12 @@ class TimedSocket:
         return getattr(self._socket, name)
 
 
-def step_pieces(env, timed, actions, count, rows):
-    """``count`` steps of ``env`` (whose socket ``timed`` wraps), each as (send side, wait, after
-    the reply, total) in nanoseconds."""
+def time_pieces(round_trip, timed, count, rows):
+    """``count`` calls of ``round_trip(k)``, which must receive through ``timed``, each as (send
+    side, wait, after the reply, total) in nanoseconds."""
     for k in range(count):
         t0 = time.perf_counter_ns()
-        env.step(actions[k % len(actions)])
-        t1 = time.perf_counter_ns()
-        rows.append((timed.before - t0, timed.after - timed.before, t1 - timed.after, t1 - t0))
-
-
-def echo_pieces(timed, payload, count, rows):
-    """``count`` echoes of ``payload``, split as step_pieces splits a step."""
-    for _ in range(count):
-        t0 = time.perf_counter_ns()
-        timed.send(payload, copy=False)
-        timed.recv(copy=False)
+        round_trip(k)
         t1 = time.perf_counter_ns()
         rows.append((timed.before - t0, timed.after - timed.before, t1 - timed.after, t1 - t0))
 
@@ -74,7 +64,8 @@ def medians(rows):
 
 
 def measure(endpoint, echo_endpoint, iterations):
-    """Medians of each piece for the step, the echo and the warm step (the socket stubbed)."""
+    """Medians of each piece for the step, the echo and the warm step (the socket stubbed), the
+    echo's payload in bytes, and how many round trips of each kind the medians are over."""
     env = atcsim.vector_env({"env": "SA", "num_aircraft": 20, "num_neighbours": 4}, 1,
                             endpoint=endpoint, seed=1, shared_memory=False)
     sock = zmq.Context.instance().socket(zmq.DEALER)
@@ -89,18 +80,26 @@ def measure(endpoint, echo_endpoint, iterations):
         connection = env._connection
         timed = connection._socket = TimedSocket(connection._socket)
         timed_echo = TimedSocket(sock)
+
+        def step(k):
+            env.step(actions[k % len(actions)])
+
+        def echo(k):
+            timed_echo.send(payload, copy=False)
+            timed_echo.recv(copy=False)
+
         steps, echoes = [], []
         for block in range(max(2, iterations // BLOCK + 1)):
-            step_pieces(env, timed, actions, BLOCK, steps if block else [])
-            echo_pieces(timed_echo, payload, BLOCK, echoes if block else [])
+            time_pieces(step, timed, BLOCK, steps if block else [])
+            time_pieces(echo, timed_echo, BLOCK, echoes if block else [])
         connection._socket = timed._socket
         stubbed = StubbedConnection(env, actions[0])
         warm = connection._socket = TimedSocket(connection._socket)
         hot = []
-        step_pieces(env, warm, actions[:1], HOT_STEPS // 5, [])
-        step_pieces(env, warm, actions[:1], HOT_STEPS, hot)
+        time_pieces(step, warm, HOT_STEPS // 5, [])  # the stub replays one reply whatever is sent
+        time_pieces(step, warm, HOT_STEPS, hot)
         return {"vector_env.step": medians(steps), "raw zmq echo": medians(echoes),
-                "vector_env.step, warm": medians(hot)}, len(payload)
+                "vector_env.step, warm": medians(hot)}, len(payload), len(steps)
     finally:
         if stubbed is not None:
             stubbed.restore()  # the real socket back, so that the pool closes on the server
@@ -119,14 +118,14 @@ def main():
     echo, echo_endpoint = start_echo()
     steal = StealClock()
     try:
-        figures, payload = measure(server.endpoint, echo_endpoint, args.iterations)
+        figures, payload, count = measure(server.endpoint, echo_endpoint, args.iterations)
     finally:
         echo.kill()
         echo.wait()
         server.stop()
     print(f"single-env round trip from Python, one SA env (M=20, N=4), tcp loopback, server "
           f"--threads {args.threads}, the client sleeping in recv; medians of "
-          f"{max(1, args.iterations // BLOCK) * BLOCK} round trips each, in blocks of {BLOCK} "
+          f"{count} round trips each, in blocks of {BLOCK} "
           f"in turn (us):")
     print(f"  {'':<24}" + "".join(f"{piece:>17}" for piece in PIECES))
     for label, pieces in figures.items():

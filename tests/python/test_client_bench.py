@@ -215,12 +215,13 @@ def test_round_trip_split_times_every_piece_and_closes_its_pool(server):
     split = load_bench_script("round_trip_split")
     echo, echo_endpoint = bench.start_echo()
     try:
-        figures, payload = split.measure(server.endpoint, echo_endpoint, 250)
+        figures, payload, count = split.measure(server.endpoint, echo_endpoint, 250)
     finally:
         echo.kill()
         echo.wait()
     assert list(figures) == ["vector_env.step", "raw zmq echo", "vector_env.step, warm"]
     assert payload > 1000  # a single env's reply, at M = 20
+    assert count == 250  # one measured block; the first is warm-up
     for pieces in figures.values():
         assert list(pieces) == list(split.PIECES)
         assert all(math.isfinite(us) and us >= 0 for us in pieces.values())
