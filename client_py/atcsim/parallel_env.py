@@ -70,7 +70,7 @@ class AtcsimParallelEnv(ParallelEnv):
             batch = self._pool.reset()
         self.agents = list(self.possible_agents)
         self.state_array = batch.state[0] if batch.state is not None else None
-        obs = {a: batch.obs[0, i] for a, i in self._index.items()}
+        obs = dict(zip(self.possible_agents, batch.obs[0]))  # row views, made in one pass
         return obs, {a: {} for a in self.agents}
 
     def step(self, actions: Dict[str, Any]):

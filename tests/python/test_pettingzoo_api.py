@@ -1,5 +1,6 @@
 """PettingZoo's own API and seed checkers against the real server."""
 
+import dataclasses
 import os
 
 import numpy as np
@@ -132,6 +133,49 @@ def test_every_form_of_action_steps_as_its_joint_action_does(server):
         twin.step(np.tile(none, (1, 6, 1)))
     env.close()
     twin.close()
+
+
+def test_per_agent_values_come_from_each_agents_own_row(server):
+    """The server gives every active agent the same reward, so a reply of the real server cannot
+    tell an agent's row from its neighbour's. Here the pool's reply is the real one with distinct
+    values per row, given once some agents have left (so that an agent's position in ``agents``
+    is no longer its row): each agent must get its own row's reward, truncation and termination,
+    and its own row of the reset's observations."""
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 6, "num_neighbours": 2},
+                              endpoint=server.endpoint)
+    obs, _ = env.reset(seed=3)
+    twin = atcsim.vector_env({"env": "SA", "num_aircraft": 6, "num_neighbours": 2}, 1,
+                             endpoint=server.endpoint)
+    t_obs, _ = twin.reset(seed=3)
+    for a, i in env._index.items():
+        assert np.array_equal(obs[a], t_obs[0, i])
+    twin.close()
+    none = env.spec.no_action()
+    while env.agents and env.agents == env.possible_agents[:len(env.agents)]:
+        env.step({a: none for a in env.agents})
+    live = list(env.agents)
+    assert len(live) >= 2  # an agent before the last has left, and two are still flying
+    rows = [env._index[a] for a in live]
+    real_step = env._pool.step
+
+    def step_with_distinct_rows(actions, env_ids=None):
+        batch = real_step(actions, env_ids)
+        reward = np.arange(6, dtype=np.float32)[None] + 0.5
+        truncated = np.zeros((1, 6), bool)
+        truncated[0, rows[0]] = True
+        present = np.ones((1, 6), bool)
+        present[0, rows[-1]] = False
+        return dataclasses.replace(batch, reward=reward, truncated=truncated, present=present,
+                                   episodes=[])
+
+    env._pool.step = step_with_distinct_rows
+    _, rewards, terminations, truncations, _ = env.step({a: none for a in live})
+    assert rewards == {a: i + 0.5 for a, i in zip(live, rows)}
+    assert truncations == {a: a == live[0] for a in live}
+    assert terminations == {a: a == live[-1] for a in live}
+    assert env.agents == live[1:-1]
+    env._pool.step = real_step
+    env.close()
 
 
 def test_an_env_dropped_without_close_stops_its_private_server():
