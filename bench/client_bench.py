@@ -285,11 +285,12 @@ class CpuClock:
             return None
 
 
-def start_echo(busy_us=0.0):
-    """An atcsim-echo on a free loopback port that spins busy_us before each echo; returns the
-    process and its endpoint."""
+def start_echo(busy_us=0.0, cpus=None):
+    """An atcsim-echo on a free loopback port that spins busy_us before each echo, kept to
+    ``cpus`` if given; returns the process and its endpoint."""
+    pin = None if cpus is None else (lambda: os.sched_setaffinity(0, set(cpus)))
     echo = subprocess.Popen([str(BUILD / "atcsim-echo"), "tcp://127.0.0.1:*", f"{busy_us:.1f}"],
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, text=True, preexec_fn=pin)
     return echo, echo.stdout.readline().split("endpoint=")[1].strip()
 
 

@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from atcsim._proto import pb
 from atcsim.connection import Connection
 from conftest import REPO
@@ -215,7 +217,7 @@ def test_round_trip_split_times_every_piece_and_closes_its_pool(server):
     split = load_bench_script("round_trip_split")
     echo, echo_endpoint = bench.start_echo()
     try:
-        figures, payload, count = split.measure(server.endpoint, echo_endpoint, 250)
+        figures, payload, count, server_us = split.measure(server.endpoint, echo_endpoint, 250)
     finally:
         echo.kill()
         echo.wait()
@@ -225,11 +227,15 @@ def test_round_trip_split_times_every_piece_and_closes_its_pool(server):
     for pieces in figures.values():
         assert list(pieces) == list(split.PIECES)
         assert all(math.isfinite(us) and us >= 0 for us in pieces.values())
+    assert list(server_us) == ["in these round trips", f"{split.QUEUED} steps queued"]
+    for handle, send in server_us.values():
+        assert 0 < handle < 10_000 and 0 < send < 10_000
     with Connection(server.endpoint) as conn:
         stats = conn.call("stats", pb.StatsRequest())
     assert stats.pools == 0  # closed through the real socket again
-    # 2 blocks of 250 steps (the first warm-up), the stub's recorded step, the reply size's.
-    assert stats.env_steps == 2 * 250 + 2
+    # 2 blocks of 250 steps (the first warm-up), the queued bursts, the stub's recorded step and
+    # the reply size's.
+    assert stats.env_steps == 2 * 250 + split.QUEUED * split.QUEUED_BURSTS + 2
 
 
 def test_round_trip_split_prints_its_table():
@@ -240,3 +246,32 @@ def test_round_trip_split_prints_its_table():
     for label in ("vector_env.step", "raw zmq echo", "vector_env.step, warm"):
         assert re.search(rf"\n  {re.escape(label)} +" + r" +".join([r"\d+\.\d"] * 4) + "\n", out)
     assert re.search(r"host steal during the run: (\d+%|n/a) of the CPU time wanted", out)
+    for label in ("in these round trips", "16 steps queued"):
+        assert re.search(rf"\n  {label} +handle +\d+\.\d +send +\d+\.\d\n", out)
+
+
+@pytest.mark.skipif(not {0, 1} <= os.sched_getaffinity(0), reason="needs CPUs 0 and 1")
+def test_round_trip_split_pins_the_server_the_echo_and_itself():
+    script = (
+        "import os, sys, round_trip_split as s\n"
+        "def started(make, pid_of):\n"
+        "    def start(*args, **kwargs):\n"
+        "        made = make(*args, **kwargs)\n"
+        "        print(make.__name__, 'on', sorted(os.sched_getaffinity(pid_of(made))))\n"
+        "        return made\n"
+        "    return start\n"
+        "s.start_echo = started(s.start_echo, lambda made: made[0].pid)\n"
+        "s.LocalServer = started(s.LocalServer, lambda made: made.process.pid)\n"
+        "real = s.measure\n"
+        "def measure(endpoint, echo_endpoint, iterations):\n"
+        "    print('client on', sorted(os.sched_getaffinity(0)))\n"
+        "    return real(endpoint, echo_endpoint, iterations)\n"
+        "s.measure = measure\n"
+        "sys.argv = ['round_trip_split.py', '--iterations', '250', '--pin', 'split']\n"
+        "s.main()\n")
+    out = subprocess.run([sys.executable, "-c", script], cwd=REPO / "bench",
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "client on [1]" in out
+    assert "start_echo on [0]" in out and "LocalServer on [0]" in out
+    assert "server and echo on CPU [0], this client on CPU [1]" in out
+
