@@ -274,4 +274,3 @@ def test_round_trip_split_pins_the_server_the_echo_and_itself():
     assert "client on [1]" in out
     assert "start_echo on [0]" in out and "LocalServer on [0]" in out
     assert "server and echo on CPU [0], this client on CPU [1]" in out
-
