@@ -294,14 +294,6 @@ def start_echo(busy_us=0.0, cpus=None):
     return echo, echo.stdout.readline().split("endpoint=")[1].strip()
 
 
-class StubFrame:
-    """What Connection reads of a zmq.Frame: its bytes and whether more follow."""
-    __slots__ = ("bytes", "more")
-
-    def __init__(self, data):
-        self.bytes, self.more = data, False
-
-
 class StubSocket:
     """Stands in for a Connection's DEALER socket: sends go nowhere, and each receive hands back
     the next of a cycle of recorded replies, made for the cycle of request ids the connection is
@@ -334,7 +326,8 @@ class StubbedConnection:
         self.replies = []
         for request_id in ids:
             reply.request_id = request_id
-            self.replies.append(StubFrame(reply.SerializeToString()))
+            # Real frames: the compiled decoder reads any buffer, and a zmq.Frame is one.
+            self.replies.append(zmq.Frame(reply.SerializeToString()))
         self.socket, connection._socket = connection._socket, StubSocket(self.replies)
         connection._ids = itertools.cycle(ids)
 

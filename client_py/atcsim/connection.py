@@ -150,6 +150,10 @@ class Connection:
 
     def _receive(self, timeout_s: float | None):
         """The next response and the frames after it (a list, or () for a single frame)."""
+        return self._read(self._receive_frame(timeout_s))
+
+    def _receive_frame(self, timeout_s: float | None):
+        """The next response's first frame, as a ``zmq.Frame``."""
         socket = self._socket
         if timeout_s is not None or self._rcvtimeo != self._default_rcvtimeo:
             # A receive timeout on the socket rather than zmq_poll: one wake-up less per round
@@ -160,11 +164,13 @@ class Connection:
                 self._rcvtimeo = timeout_ms
         frame = self._spin() if self.spin_ns else None
         try:
-            if frame is None:
-                frame = socket.recv(copy=False)
+            return socket.recv(copy=False) if frame is None else frame
         except zmq.Again:
             timeout = self.timeout_s if timeout_s is None else timeout_s
             raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
+
+    def _read(self, frame):
+        """The response in ``frame`` and the frames after it."""
         response = pb.Response()
         # From bytes, not frame.buffer: upb parses a memoryview 1-3 us slower than a copy of the
         # frame (a 3 KB single-env reply, or the small head of a packed batch).
@@ -211,6 +217,23 @@ class Connection:
                               response.status.field)
         body = response.WhichOneof("body")
         return (getattr(response, body) if body else None), frames
+
+    def recv_packed(self, request_id: int, decoder, timeout_s: float | None = None):
+        """The arrays of ``request_id``'s reply where ``decoder`` (an ``atcsim._wire.PackedReply``)
+        takes it whole, else None: the reply is then kept for ``recv_with_frames``, which reads
+        it with protobuf. What the decoder declines (another request's reply, an error, episode
+        metrics, a reply in frames) is never lost, only slower."""
+        if request_id in self._pending or request_id not in self._outstanding:
+            return None
+        frame = self._receive_frame(timeout_s)
+        if not frame.more:
+            arrays = decoder(frame, request_id)
+            if arrays is not None:
+                self._outstanding.discard(request_id)
+                return arrays
+        arrived = self._read(frame)
+        self._pending[arrived[0].request_id] = arrived
+        return None
 
     def call(self, kind: str, message):
         """Sends a request and waits for its response body."""

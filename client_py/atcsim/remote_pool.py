@@ -15,6 +15,15 @@ from atcsim.connection import Connection, StepEncoder
 from atcsim.errors import AtcsimError, AtcsimTimeout
 from atcsim.spec import ConfigLike, EnvSpec, config_to_proto
 
+try:
+    from atcsim import _wire
+except ImportError:  # not compiled (client_py/setup.py): protobuf decodes every reply
+    _wire = None
+
+# Whether pools made from now on decode their packed replies with atcsim._wire where it takes
+# them (see Connection.recv_packed); False: with protobuf alone. Both give the same arrays.
+COMPILED_DECODE = _wire is not None
+
 _LAYOUTS = ("packed", "frames", "inline")
 _DTYPES = {pb.FLOAT32: np.float32, pb.UINT8: np.uint8, pb.INT32: np.int32, pb.FLOAT64: np.float64}
 _F32 = np.dtype("<f4")
@@ -153,6 +162,8 @@ class PackedLayout:
             end += dtype.itemsize * int(np.prod(field_shape, dtype=np.int64))
         self.offsets = offsets
         self.size = end  # the blob's length
+        # (offset, dtype, shape) of each tensor, for atcsim._wire.PackedReply.
+        self.fields = [(offset, dtype, shape) for offset, (dtype, shape) in zip(offsets, fields)]
         self.dtype = np.dtype({"names": list(self.NAMES[:len(fields)]), "formats": fields,
                                "offsets": offsets, "itemsize": end})
 
@@ -333,6 +344,9 @@ class RemotePool:
         self.layout = layout
         self.with_state = with_state
         self._packed_layouts: Dict[int, PackedLayout] = {}  # by batch size
+        # The compiled decoders of packed replies by batch size; None: protobuf decodes all.
+        self._packed_replies: Optional[Dict[int, Any]] = (
+            {} if layout == "packed" and COMPILED_DECODE and _wire is not None else None)
         self._slot_of: Dict[int, int] = {}  # the reply slot of each request in flight with one
         # The env ids each request in flight asked for, to decode its batch without reading
         # them back.
@@ -463,6 +477,14 @@ class RemotePool:
     def wait(self, request_id: int) -> Batch:
         """Waits for a reset or step sent with the *_async calls."""
         try:
+            if self._packed_replies is not None and request_id not in self._slot_of:
+                ids = self._ids_in_flight.get(request_id)
+                if ids is not None:
+                    arrays = self.connection.recv_packed(request_id, self._packed_reply(len(ids)))
+                    if arrays is not None:  # the common reply, decoded in one call
+                        del self._ids_in_flight[request_id]
+                        return Batch(ids, *arrays[:7], [],
+                                     arrays[7] if self.with_state else None)
             body, frames = self.connection.recv_with_frames(request_id)
         except AtcsimTimeout:
             raise  # still in flight (and its slot held): a later wait may get it
@@ -502,6 +524,14 @@ class RemotePool:
             layout = self._packed_layouts[num_envs] = PackedLayout(
                 self.spec, num_envs, self.with_state)
         return layout
+
+    def _packed_reply(self, num_envs: int):
+        decoder = self._packed_replies.get(num_envs)
+        if decoder is None:  # one per batch size seen, like the layouts
+            layout = self._packed_layout(num_envs)
+            decoder = self._packed_replies[num_envs] = _wire.PackedReply(layout.size,
+                                                                         layout.fields)
+        return decoder
 
     def reset(self, **kwargs) -> Batch:
         """Resets envs and waits; see ``reset_async`` for the arguments."""

@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+import zmq
 
 from atcsim._proto import pb
 from atcsim.connection import Connection
@@ -42,7 +43,7 @@ def test_client_work_steps_the_stub_only_and_closes_through_the_real_socket(serv
 
 
 def test_stub_socket_answers_each_request_with_the_next_reply():
-    replies = [bench.StubFrame(bytes([k])) for k in range(3)]
+    replies = [zmq.Frame(bytes([k])) for k in range(3)]
     socket = bench.StubSocket(replies)
     got = []
     for _ in range(5):

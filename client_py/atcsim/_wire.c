@@ -1,0 +1,337 @@
+/* atcsim._wire: the client's hot path for packed replies, compiled.
+
+   A single-env step's round trip from Python is mostly the client's own interpreter work after
+   the reply arrives: parsing the Response with protobuf, making the record and its field views,
+   and the bookkeeping around them, each step with cold caches because the thread slept through
+   the wait (README, "Why the single env misses"). PackedReply does that work in one call: it
+   reads the protobuf wire format of the common reply directly (this request's id, an OK status,
+   a step or reset Batch whose tensors are one packed blob) and returns the arrays viewing one
+   copy of the blob. Everything else, such as a reply carrying episode metrics, an error, another
+   request's reply, or bytes it cannot read, it declines (returns None) without consuming
+   anything, and the caller decodes the reply with protobuf as before. So this module decides
+   nothing the pure-Python path does not, and the client works without it. */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+#include <stdint.h>
+#include <string.h>
+
+enum { kMaxFields = 8, kMaxDims = 4 };
+
+/* Field numbers of atcsim.v1 (proto/atcsim/v1/atcsim.proto). */
+enum {
+  kResponseRequestId = 1,
+  kResponseStatus = 2,
+  kResponseReset = 12,
+  kResponseStep = 13,
+  kStatusCode = 1,
+  kTensorShape = 2,
+  kBatchEnvIds = 1,
+  kBatchEpisodes = 8,
+  kBatchPacked = 11,
+  kBatchSharedSlot = 12,
+};
+
+enum { kVarint = 0, kFixed64 = 1, kLengthDelimited = 2, kFixed32 = 5 };
+
+typedef struct {
+  Py_ssize_t offset;
+  PyArray_Descr* dtype;
+  int ndim;
+  npy_intp dims[kMaxDims];
+} Field;
+
+typedef struct {
+  PyObject_HEAD Py_ssize_t size;
+  int num_fields;
+  Field fields[kMaxFields];
+} PackedReply;
+
+/* Reads a base-128 varint at *p (below end); 0 where it is truncated or over 10 bytes. */
+static int ReadVarint(const uint8_t** p, const uint8_t* end, uint64_t* value) {
+  uint64_t v = 0;
+  for (int shift = 0; shift < 70 && *p < end; shift += 7) {
+    const uint8_t byte = *(*p)++;
+    v |= (uint64_t)(byte & 0x7F) << shift;
+    if (!(byte & 0x80)) {
+      *value = v;
+      return 1;
+    }
+  }
+  return 0;
+}
+
+/* Reads one field's tag and, for a length-delimited one, its bounds; skips a scalar. Returns the
+   field number (0 where the bytes are malformed or use groups, which atcsim.v1 never does). */
+static uint64_t NextField(const uint8_t** p, const uint8_t* end, int* wire_type, uint64_t* varint,
+                          const uint8_t** data, uint64_t* length) {
+  uint64_t tag;
+  if (!ReadVarint(p, end, &tag)) return 0;
+  *wire_type = (int)(tag & 7);
+  switch (*wire_type) {
+    case kVarint:
+      if (!ReadVarint(p, end, varint)) return 0;
+      break;
+    case kFixed64:
+      if (end - *p < 8) return 0;
+      *p += 8;
+      break;
+    case kFixed32:
+      if (end - *p < 4) return 0;
+      *p += 4;
+      break;
+    case kLengthDelimited:
+      if (!ReadVarint(p, end, length) || *length > (uint64_t)(end - *p)) return 0;
+      *data = *p;
+      *p += *length;
+      break;
+    default:
+      return 0;
+  }
+  return tag >> 3 <= 0x1FFFFFFF ? tag >> 3 : 0; /* protobuf's largest field number */
+}
+
+/* Whether p..end is a packed run of varints. */
+static int PackedVarints(const uint8_t* p, const uint8_t* end) {
+  uint64_t value;
+  while (p < end) {
+    if (!ReadVarint(&p, end, &value)) return 0;
+  }
+  return 1;
+}
+
+/* Whether p..end parses as fields, a packed repeated varint field `packed` among them (0: none),
+   and so as any message of atcsim.v1 whose other fields are scalars and bytes, such as a Tensor:
+   the bytes the protobuf path would also refuse, this module must not read as arrays. */
+static int WellFormed(const uint8_t* p, const uint8_t* end, uint64_t packed) {
+  while (p < end) {
+    int wire_type;
+    uint64_t varint, length = 0;
+    const uint8_t* data = NULL;
+    const uint64_t field = NextField(&p, end, &wire_type, &varint, &data, &length);
+    if (field == 0) return 0;
+    if (field == packed && wire_type == kLengthDelimited && !PackedVarints(data, data + length)) {
+      return 0;
+    }
+  }
+  return 1;
+}
+
+/* The packed blob of a Batch, or NULL where the batch has what only the protobuf path handles
+   (episode metrics, a shared-memory slot) or is malformed. Its Tensors are checked only for
+   being well formed: in a packed batch the layout, not they, says where each array lies. */
+static const uint8_t* PackedBlob(const uint8_t* p, const uint8_t* end, uint64_t* size) {
+  const uint8_t* blob = NULL;
+  while (p < end) {
+    int wire_type;
+    uint64_t varint, length = 0;
+    const uint8_t* data = NULL;
+    const uint64_t field = NextField(&p, end, &wire_type, &varint, &data, &length);
+    if (field == 0 || field == kBatchEpisodes || field == kBatchSharedSlot) return NULL;
+    if (wire_type != kLengthDelimited) continue; /* protobuf keeps it as an unknown field */
+    if (field == kBatchPacked) {
+      blob = data;
+      *size = length;
+    } else if (field == kBatchEnvIds) {
+      if (!PackedVarints(data, data + length)) return NULL;
+    } else if ((field >= 2 && field <= 7) || field == 9 || field == 10) { /* Tensors */
+      if (!WellFormed(data, data + length, kTensorShape)) return NULL;
+    }
+  }
+  return blob;
+}
+
+/* 0 for an OK status without text (what the server sends), 1 for any other (an error, or a
+   message whose UTF-8 the protobuf path would check), -1 if malformed. */
+static int64_t StatusCode(const uint8_t* p, const uint8_t* end) {
+  int64_t code = 0;
+  while (p < end) {
+    int wire_type;
+    uint64_t varint = 0, length = 0;
+    const uint8_t* data;
+    const uint64_t field = NextField(&p, end, &wire_type, &varint, &data, &length);
+    if (field == 0) return -1;
+    if (field == kStatusCode && wire_type == kVarint && varint != 0) code = 1;
+    if (wire_type == kLengthDelimited && length > 0) code = 1;
+  }
+  return code;
+}
+
+static void PackedReply_dealloc(PackedReply* self) {
+  for (int i = 0; i < self->num_fields; ++i) Py_XDECREF(self->fields[i].dtype);
+  Py_TYPE(self)->tp_free((PyObject*)self);
+}
+
+static int PackedReply_init(PackedReply* self, PyObject* args, PyObject* kwargs) {
+  static char* keywords[] = {"size", "fields", NULL};
+  Py_ssize_t size;
+  PyObject* fields;
+  if (!PyArg_ParseTupleAndKeywords(args, kwargs, "nO:PackedReply", keywords, &size, &fields)) {
+    return -1;
+  }
+  PyObject* sequence = PySequence_Fast(fields, "fields: a sequence of (offset, dtype, shape)");
+  if (sequence == NULL) return -1;
+  const Py_ssize_t count = PySequence_Fast_GET_SIZE(sequence);
+  if (count < 1 || count > kMaxFields) {
+    PyErr_Format(PyExc_ValueError, "fields: 1 to %d of them, not %zd", kMaxFields, count);
+    Py_DECREF(sequence);
+    return -1;
+  }
+  for (int i = 0; i < self->num_fields; ++i) Py_CLEAR(self->fields[i].dtype);
+  self->num_fields = 0;
+  self->size = size;
+  for (Py_ssize_t i = 0; i < count; ++i) {
+    Field* f = &self->fields[i];
+    PyObject* shape;
+    PyArray_Descr* dtype = NULL;
+    if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(sequence, i), "nO&O:a field", &f->offset,
+                          PyArray_DescrConverter, &dtype, &shape)) {
+      Py_DECREF(sequence);
+      return -1;
+    }
+    f->dtype = dtype; /* owned from here: the dealloc and a later init release it */
+    self->num_fields = (int)i + 1;
+    PyArray_Dims dims = {NULL, 0};
+    if (!PyArray_IntpConverter(shape, &dims)) {
+      Py_DECREF(sequence);
+      return -1;
+    }
+    npy_intp bytes = PyDataType_ELSIZE(dtype);
+    int ok = dims.len <= kMaxDims;
+    for (int d = 0; ok && d < dims.len; ++d) {
+      ok = dims.ptr[d] >= 0;
+      f->dims[d] = dims.ptr[d];
+      bytes *= dims.ptr[d];
+    }
+    f->ndim = dims.len;
+    PyDimMem_FREE(dims.ptr);
+    if (!ok || f->offset < 0 || bytes > size - f->offset || PyDataType_HASFIELDS(dtype) ||
+        PyDataType_HASSUBARRAY(dtype) || PyDataType_REFCHK(dtype)) {
+      PyErr_Format(PyExc_ValueError,
+                   "field %zd: a plain dtype and up to %d non-negative dims that fit in the %zd "
+                   "byte blob from offset %zd",
+                   i, kMaxDims, size, f->offset);
+      Py_DECREF(sequence);
+      return -1;
+    }
+  }
+  Py_DECREF(sequence);
+  return 0;
+}
+
+/* The arrays of a reply that PackedReply takes whole, as a tuple; None otherwise. */
+static PyObject* PackedReply_call(PackedReply* self, PyObject* args, PyObject* kwargs) {
+  PyObject* message;
+  unsigned long long request_id;
+  if (kwargs != NULL && PyDict_GET_SIZE(kwargs) > 0) {
+    PyErr_SetString(PyExc_TypeError, "PackedReply(message, request_id) takes no keywords");
+    return NULL;
+  }
+  if (!PyArg_ParseTuple(args, "OK:PackedReply", &message, &request_id)) return NULL;
+  Py_buffer view;
+  if (PyObject_GetBuffer(message, &view, PyBUF_SIMPLE) < 0) return NULL;
+  const uint8_t *p = (const uint8_t*)view.buf, *end = p + view.len;
+  uint64_t id = 0, blob_size = 0;
+  const uint8_t *blob = NULL, *batch = NULL, *batch_end = NULL;
+  int ok = 1;
+  while (ok && p < end) {
+    int wire_type;
+    uint64_t varint = 0, length = 0;
+    const uint8_t* data = NULL;
+    const uint64_t field = NextField(&p, end, &wire_type, &varint, &data, &length);
+    if (field == kResponseRequestId && wire_type == kVarint) {
+      id = varint; /* the last occurrence wins, as in protobuf */
+    } else if (field == kResponseStatus && wire_type == kLengthDelimited) {
+      const int64_t status = StatusCode(data, data + length);
+      if (status != 0) ok = 0; /* an error or malformed; repeated statuses merge */
+    } else if ((field == kResponseStep || field == kResponseReset) &&
+               wire_type == kLengthDelimited && batch == NULL) {
+      batch = data;
+      batch_end = data + length;
+    } else if (field == 0 || (field >= 10 && field <= 15) || field == kResponseRequestId ||
+               field == kResponseStatus) {
+      /* Malformed, another body or a second one (protobuf would merge or replace), or a known
+         field of another wire type. */
+      ok = 0;
+    }
+  }
+  if (ok && batch != NULL && id == request_id) {
+    blob = PackedBlob(batch, batch_end, &blob_size);
+  }
+  if (blob == NULL || blob_size != (uint64_t)self->size) {
+    PyBuffer_Release(&view);
+    Py_RETURN_NONE;
+  }
+  /* One copy, which every array views: its data is 16-byte aligned, so the layout's fields are
+     aligned, and the reply's frame goes as soon as the caller drops it. */
+  PyObject* owner = PyBytes_FromStringAndSize((const char*)blob, (Py_ssize_t)blob_size);
+  PyBuffer_Release(&view);
+  if (owner == NULL) return NULL;
+  PyObject* out = PyTuple_New(self->num_fields);
+  if (out == NULL) {
+    Py_DECREF(owner);
+    return NULL;
+  }
+  char* base = PyBytes_AS_STRING(owner);
+  for (int i = 0; i < self->num_fields; ++i) {
+    const Field* f = &self->fields[i];
+    Py_INCREF(f->dtype); /* stolen by the constructor */
+    PyObject* array = PyArray_NewFromDescr(&PyArray_Type, f->dtype, f->ndim, (npy_intp*)f->dims,
+                                           NULL, base + f->offset, 0 /* read-only */, NULL);
+    if (array == NULL) {
+      Py_DECREF(out);
+      Py_DECREF(owner);
+      return NULL;
+    }
+    Py_INCREF(owner);
+    if (PyArray_SetBaseObject((PyArrayObject*)array, owner) < 0) { /* steals owner */
+      Py_DECREF(array);
+      Py_DECREF(out);
+      Py_DECREF(owner);
+      return NULL;
+    }
+    PyTuple_SET_ITEM(out, i, array);
+  }
+  Py_DECREF(owner);
+  return out;
+}
+
+static PyTypeObject PackedReplyType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "atcsim._wire.PackedReply",
+    .tp_doc = PyDoc_STR(
+        "PackedReply(size, fields): decodes the packed replies of one batch shape. fields: "
+        "(offset, dtype, shape) of each array in the size-byte blob. Called with a reply's bytes "
+        "(any buffer) and the request id it must answer, it returns the arrays, read-only views "
+        "of one copy of the blob, or None for a reply it leaves to protobuf: another request's, "
+        "an error, one with episode metrics or a shared-memory slot, a blob of another size, or "
+        "bytes it cannot read."),
+    .tp_basicsize = sizeof(PackedReply),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)PackedReply_init,
+    .tp_dealloc = (destructor)PackedReply_dealloc,
+    .tp_call = (ternaryfunc)PackedReply_call,
+};
+
+static struct PyModuleDef kModule = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "atcsim._wire",
+    .m_doc = PyDoc_STR("The client's compiled decoder of packed replies (see PackedReply)."),
+    .m_size = -1,
+};
+
+PyMODINIT_FUNC PyInit__wire(void) {
+  import_array();
+  if (PyType_Ready(&PackedReplyType) < 0) return NULL;
+  PyObject* module = PyModule_Create(&kModule);
+  if (module == NULL) return NULL;
+  Py_INCREF(&PackedReplyType);
+  if (PyModule_AddObject(module, "PackedReply", (PyObject*)&PackedReplyType) < 0) {
+    Py_DECREF(&PackedReplyType);
+    Py_DECREF(module);
+    return NULL;
+  }
+  return module;
+}

@@ -1,0 +1,229 @@
+"""atcsim._wire, the compiled decoder of packed replies: it gives the arrays protobuf gives for
+every reply it takes, declines every other without losing it, and the pools use it."""
+
+import numpy as np
+import pytest
+
+import atcsim
+from atcsim import remote_pool
+from atcsim._proto import pb
+from atcsim.connection import Connection
+from atcsim.errors import AtcsimError
+from atcsim.remote_pool import Batch, RemotePool
+
+FIELDS = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset", "state")
+_wire = remote_pool._wire
+
+
+def test_the_extension_is_built():
+    # scripts/setup.sh installs client_py with a compiler at hand, so a missing module here is a
+    # broken build, not the fallback a user without a compiler gets.
+    assert _wire is not None, "atcsim._wire was not compiled (pip install -e client_py)"
+    assert remote_pool.COMPILED_DECODE
+
+
+def raw_replies(pool, conn, requests):
+    """Each request's reply frame straight off the socket, with the ids the pool asked for."""
+    out = []
+    for request_id in requests:
+        frame = conn._receive_frame(None)
+        assert frame.bytes and pb.Response.FromString(frame.bytes).request_id == request_id
+        conn._outstanding.discard(request_id)
+        out.append((request_id, pool._ids_in_flight.pop(request_id), frame))
+    return out
+
+
+def protobuf_batch(pool, conn, frame, ids):
+    response, frames = conn._read(frame)
+    return pool.decode(getattr(response, response.WhichOneof("body")), ids, frames)
+
+
+@pytest.mark.parametrize("with_state", [False, True])
+def test_every_reply_it_takes_decodes_as_protobuf_does(server, with_state):
+    """Resets, full and partial steps, through episode ends: the compiled arrays equal the
+    protobuf path's bit for bit, with its dtypes, shapes and flags, and it declines exactly the
+    replies that carry episode metrics."""
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "PA", "num_aircraft": 5}, 4, base_seed=3,
+                      with_state=with_state, shared_memory=False)
+    rng = np.random.default_rng(8)
+    requests = [pool.reset_async()]
+    for k in range(600):
+        ids = None if k % 4 else [3, 1]
+        actions = rng.uniform(-1, 1, (4 if ids is None else 2, 5, 1)).astype(np.float32)
+        requests.append(pool.step_async(actions, ids))
+    taken = declined = 0
+    for request_id, ids, frame in raw_replies(pool, conn, requests):
+        want = protobuf_batch(pool, conn, frame, ids)
+        got = pool._packed_reply(len(ids))(frame, request_id)
+        if want.episodes:
+            assert got is None
+            declined += 1
+            continue
+        assert got is not None and len(got) == (8 if with_state else 7)
+        taken += 1
+        for name, array in zip(FIELDS, got):
+            other = getattr(want, name)
+            assert array.dtype == other.dtype and array.shape == other.shape, name
+            assert array.tobytes() == other.tobytes(), name
+            assert array.flags.aligned and array.flags.c_contiguous, name
+            assert not array.flags.writeable and not array.flags.owndata, name
+    assert taken > 400 and declined > 0
+    pool.close()
+    conn.close()
+
+
+def test_it_declines_what_only_protobuf_handles(server):
+    """Another request's reply, an error, a shared-memory slot, a blob of another size: None,
+    and the message is left as it was."""
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 6}, 2, base_seed=1,
+                      shared_memory=False)
+    request_id = pool.reset_async()
+    [(_, ids, frame)] = raw_replies(pool, conn, [request_id])
+    decoder = pool._packed_reply(2)
+    assert decoder(frame, request_id) is not None
+    assert decoder(frame, request_id + 1) is None
+    assert decoder(bytes(frame.bytes), request_id) is not None  # any buffer
+    other_size = remote_pool._wire.PackedReply(pool._packed_layout(2).size + 16,
+                                               pool._packed_layout(2).fields)
+    assert other_size(frame, request_id) is None
+    reply = pb.Response.FromString(frame.bytes)
+    with_slot = pb.Response()
+    with_slot.CopyFrom(reply)
+    with_slot.reset.shared_slot = 0
+    assert decoder(with_slot.SerializeToString(), request_id) is None
+    failed = pb.Response()
+    failed.CopyFrom(reply)
+    failed.status.code = pb.INVALID_ARGUMENT
+    assert decoder(failed.SerializeToString(), request_id) is None
+    worded = pb.Response()
+    worded.CopyFrom(reply)
+    worded.status.message = "OK, but with words"
+    assert decoder(worded.SerializeToString(), request_id) is None
+    twice = pb.Response()  # two bodies: protobuf merges them, episode metrics and all
+    twice.CopyFrom(reply)
+    twice.reset.episodes.add(env_id=0)
+    assert decoder(frame.bytes + twice.SerializeToString(),
+                   request_id) is None
+    hello = pb.Response(request_id=request_id)
+    hello.hello.protocol_version = 1
+    assert decoder(hello.SerializeToString(), request_id) is None
+    # The real error reply to a bad step.
+    bad = pool.step_async(np.zeros((2, 6, 9), np.float32))
+    [(_, _, error_frame)] = raw_replies(pool, conn, [bad])
+    assert pb.Response.FromString(error_frame.bytes).status.code != pb.OK
+    assert decoder(error_frame, bad) is None
+    pool.close()
+    conn.close()
+
+
+def test_damaged_bytes_are_declined_or_read_as_protobuf_reads_them(server):
+    """Every prefix of a reply and 3 000 with a byte or two changed: where the decoder returns
+    arrays, protobuf parses the bytes as the same OK reply to this request with that blob."""
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 4}, 1, base_seed=2,
+                      shared_memory=False)
+    request_id = pool.reset_async()
+    [(_, ids, frame)] = raw_replies(pool, conn, [request_id])
+    good = bytes(frame.bytes)
+    decoder = pool._packed_reply(1)
+    rng = np.random.default_rng(0)
+    damaged = [good[:n] for n in range(len(good))]
+    for _ in range(3000):
+        b = bytearray(good)
+        for _ in range(rng.integers(1, 3)):
+            b[rng.integers(len(b))] = rng.integers(256)
+        damaged.append(bytes(b))
+    accepted = 0
+    for data in damaged:
+        got = decoder(data, request_id)
+        if got is None:
+            continue
+        accepted += 1
+        reply = pb.Response.FromString(data)  # must parse: the decoder read it as well formed
+        assert reply.request_id == request_id and reply.status.code == pb.OK
+        batch = getattr(reply, reply.WhichOneof("body"))
+        assert not batch.episodes and not batch.HasField("shared_slot")
+        assert got[0].base == batch.packed
+    assert accepted > 1000  # most changes fall in the blob, which any bytes may fill
+    pool.close()
+    conn.close()
+
+
+def test_bad_fields_are_refused_by_name():
+    with pytest.raises(ValueError, match="fit in the 8 byte blob"):
+        remote_pool._wire.PackedReply(8, [(0, np.float32, (3,))])
+    with pytest.raises(ValueError, match="1 to 8 of them"):
+        remote_pool._wire.PackedReply(8, [])
+    with pytest.raises(ValueError, match="a plain dtype"):
+        remote_pool._wire.PackedReply(64, [(0, np.dtype([("a", "<f4")]), (2,))])
+    with pytest.raises(TypeError):
+        remote_pool._wire.PackedReply(8, [(0, "not a dtype at all", (1,))])
+    decoder = remote_pool._wire.PackedReply(8, [(0, np.float32, (2,))])
+    with pytest.raises(TypeError, match="no keywords"):
+        decoder(b"", 1, extra=1)
+    with pytest.raises(TypeError):
+        decoder("a str is no buffer", 1)
+
+
+def test_the_arrays_outlive_the_frame(server):
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 4}, 1, base_seed=2,
+                      shared_memory=False)
+    request_id = pool.reset_async()
+    [(_, _, frame)] = raw_replies(pool, conn, [request_id])
+    want = pb.Response.FromString(frame.bytes).reset.packed
+    got = pool._packed_reply(1)(frame, request_id)
+    del frame
+    assert got[0].base is got[1].base and isinstance(got[0].base, bytes)
+    assert got[0].base == want
+    pool.close()
+    conn.close()
+
+
+def test_pools_take_the_compiled_path_and_see_what_protobuf_sees(server, monkeypatch):
+    """Two envs of the same seeds, one decoding with atcsim._wire and one with protobuf alone:
+    the same batches step for step, episode metrics included, and the compiled one decoded most
+    replies itself; pipelined requests waited out of order lose nothing."""
+    config = {"env": "PA", "num_aircraft": 5}
+    compiled = atcsim.vector_env(config, 2, endpoint=server.endpoint, seed=4)
+    monkeypatch.setattr(remote_pool, "COMPILED_DECODE", False)
+    plain = atcsim.vector_env(config, 2, endpoint=server.endpoint, seed=4)
+    assert compiled._pool._packed_replies is not None and plain._pool._packed_replies is None
+    taken = []
+    real = compiled._connection.recv_packed
+
+    def counting(*args, **kwargs):
+        arrays = real(*args, **kwargs)
+        taken.append(arrays is not None)
+        return arrays
+
+    compiled._connection.recv_packed = counting
+    compiled.reset()
+    plain.reset()
+    rng = np.random.default_rng(5)
+    episodes = 0
+    for k in range(400):
+        actions = rng.uniform(-1, 1, compiled.action_space.shape).astype(np.float32)
+        if k % 10 == 0:  # two halves in flight, the second waited first
+            both = [env.step_async(actions[:1], [0]) for env in (compiled, plain)]
+            later = [env.step_async(actions[1:], [1]) for env in (compiled, plain)]
+            for env, handle in zip((compiled, plain), later):
+                env.step_wait(handle)
+            results = [env.step_wait(handle) for env, handle in zip((compiled, plain), both)]
+        else:
+            results = [env.step(actions) for env in (compiled, plain)]
+        (ca, *_, cinfo), (pa, *_, pinfo) = results
+        for got, want in zip(results[0][:4], results[1][:4]):
+            assert got.dtype == want.dtype and np.array_equal(got, want)
+        for name in ("active", "present", "autoreset", "env_ids"):
+            assert np.array_equal(cinfo[name], pinfo[name]), name
+        assert cinfo["episodes"] == pinfo["episodes"]
+        episodes += len(cinfo["episodes"])
+    assert episodes > 0
+    assert sum(taken) > 300 and not all(taken)
+    with pytest.raises(AtcsimError, match="actions"):  # an error still raises, named
+        compiled.step(np.zeros((2, 5, 9), np.float32))
+    compiled.close()
+    plain.close()
