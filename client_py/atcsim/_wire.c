@@ -9,7 +9,8 @@
    copy of the blob. Everything else, such as a reply carrying episode metrics, an error, another
    request's reply, or bytes it cannot read, it declines (returns None) without consuming
    anything, and the caller decodes the reply with protobuf as before. So this module decides
-   nothing the pure-Python path does not, and the client works without it. */
+   nothing the pure-Python path does not, and the client works without it. splice writes the step
+   request the same way, in one call from the actions array. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -315,11 +316,59 @@ static PyTypeObject PackedReplyType = {
     .tp_call = (ternaryfunc)PackedReply_call,
 };
 
+/* splice(head, request_id, body, data): head + varint(request_id) + body + data as one bytes
+   object, which is StepEncoder.encode without its reply slot: a step request spliced in one call
+   from any buffers, such as the actions array itself (C-contiguous). */
+static PyObject* Splice(PyObject* module, PyObject* args) {
+  (void)module;
+  Py_buffer head, body, data;
+  PyObject* id_object;
+  if (!PyArg_ParseTuple(args, "y*O!y*y*:splice", &head, &PyLong_Type, &id_object, &body, &data)) {
+    return NULL;
+  }
+  unsigned long long request_id = PyLong_AsUnsignedLongLong(id_object); /* no wrapping */
+  if (request_id == (unsigned long long)-1 && PyErr_Occurred()) {
+    PyBuffer_Release(&head);
+    PyBuffer_Release(&body);
+    PyBuffer_Release(&data);
+    return NULL;
+  }
+  uint8_t id[10];
+  Py_ssize_t id_size = 0;
+  do {
+    id[id_size] = (uint8_t)(request_id & 0x7F);
+    request_id >>= 7;
+    if (request_id) id[id_size] |= 0x80;
+    ++id_size;
+  } while (request_id);
+  PyObject* out = PyBytes_FromStringAndSize(NULL, head.len + id_size + body.len + data.len);
+  if (out != NULL) {
+    char* p = PyBytes_AS_STRING(out);
+    memcpy(p, head.buf, head.len);
+    memcpy(p += head.len, id, id_size);
+    memcpy(p += id_size, body.buf, body.len);
+    memcpy(p + body.len, data.buf, data.len);
+  }
+  PyBuffer_Release(&head);
+  PyBuffer_Release(&body);
+  PyBuffer_Release(&data);
+  return out;
+}
+
+static PyMethodDef kMethods[] = {
+    {"splice", Splice, METH_VARARGS,
+     PyDoc_STR("splice(head, request_id, body, data) -> head + varint(request_id) + body + data "
+               "(C-contiguous buffers)")},
+    {NULL, NULL, 0, NULL},
+};
+
 static struct PyModuleDef kModule = {
     PyModuleDef_HEAD_INIT,
     .m_name = "atcsim._wire",
-    .m_doc = PyDoc_STR("The client's compiled decoder of packed replies (see PackedReply)."),
+    .m_doc = PyDoc_STR("The client's compiled hot path: PackedReply decodes the common packed "
+                       "reply, splice writes a step request."),
     .m_size = -1,
+    .m_methods = kMethods,
 };
 
 PyMODINIT_FUNC PyInit__wire(void) {

@@ -12,6 +12,11 @@ import zmq
 from atcsim._proto import pb
 from atcsim.errors import AtcsimError, AtcsimTimeout
 
+try:
+    from atcsim._wire import splice as _splice
+except ImportError:  # not compiled: round_trip_packed, its one user, is then never called
+    _splice = None
+
 PROTOCOL_VERSION = 1
 # Below this, pyzmq's zero-copy send costs more than the copy it saves (its tracking machinery:
 # 45 vs 19 us for a 10 KB step request here), so small requests are copied.
@@ -234,6 +239,33 @@ class Connection:
         arrived = self._read(frame)
         self._pending[arrived[0].request_id] = arrived
         return None
+
+    def round_trip_packed(self, encoder: "StepEncoder", data, decoder):
+        """Sends the request ``encoder`` makes of ``data`` (the actions: any C-contiguous buffer
+        of them) and waits for its reply as ``recv_packed`` does; returns ``(request_id, arrays
+        or None)``. A single env's step in one call, needing atcsim._wire: each Python call on
+        the way costs a round trip about a microsecond, since the thread runs with cold caches
+        after the wait (bench/round_trip_split.py)."""
+        request_id = next(self._ids)
+        payload = _splice(encoder._version, request_id, encoder._body, data)
+        socket = self._socket
+        socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
+        self._outstanding.add(request_id)
+        if self.spin_ns or self._rcvtimeo != self._default_rcvtimeo:
+            return request_id, self.recv_packed(request_id, decoder)
+        try:
+            frame = socket.recv(copy=False)
+        except zmq.Again:  # still in flight, as after recv's timeout
+            raise AtcsimTimeout(f"no response from {self.endpoint} within {self.timeout_s} s"
+                                ) from None
+        if not frame.more:
+            arrays = decoder(frame, request_id)
+            if arrays is not None:
+                self._outstanding.discard(request_id)
+                return request_id, arrays
+        arrived = self._read(frame)
+        self._pending[arrived[0].request_id] = arrived
+        return request_id, None
 
     def call(self, kind: str, message):
         """Sends a request and waits for its response body."""

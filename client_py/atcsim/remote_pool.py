@@ -356,6 +356,14 @@ class RemotePool:
         self._step_encoder = StepEncoder(
             self.pool_id, (num_envs, self.spec.num_agents, self.spec.action_dim))
         self._subset_encoders: Dict[tuple, tuple] = {}  # see _encoder_for
+        # The compiled decoder of a whole-pool step's reply where ``step`` may take it in one
+        # round trip (Connection.round_trip_packed): the reply comes on the socket, not in a
+        # slot, and the encoder can splice.
+        self._whole_step_decoder = None
+        if (self._packed_replies is not None and self._step_encoder.usable and
+                (self.shared_slots is None or
+                 self._packed_layout(num_envs).size < SHARED_MEMORY_MIN_BYTES)):
+            self._whole_step_decoder = self._packed_reply(num_envs)
 
     def _map_slots(self, made: "pb.MakeResponse", required: bool) -> Optional[SharedSlots]:
         """Maps the slots the server made; None where it made none or they cannot be mapped
@@ -539,6 +547,19 @@ class RemotePool:
 
     def step(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> Batch:
         """Steps envs and waits."""
+        decoder = self._whole_step_decoder
+        if (decoder is not None and env_ids is None and type(actions) is np.ndarray and
+                actions.dtype == _F32 and actions.shape == self._step_encoder.shape and
+                actions.flags.c_contiguous):
+            # The common case in as few calls as it takes; what the decoder declines (an error,
+            # episode metrics) is waited for and decoded as any reply is.
+            request_id, arrays = self.connection.round_trip_packed(self._step_encoder, actions,
+                                                                   decoder)
+            if arrays is not None:
+                return Batch(self._all_ids, *arrays[:7], [],
+                             arrays[7] if self.with_state else None)
+            self._ids_in_flight[request_id] = self._all_ids
+            return self.wait(request_id)
         return self.wait(self.step_async(actions, env_ids))
 
     def close(self, timeout_s: float = 5.0) -> None:

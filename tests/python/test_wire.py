@@ -192,14 +192,20 @@ def test_pools_take_the_compiled_path_and_see_what_protobuf_sees(server, monkeyp
     plain = atcsim.vector_env(config, 2, endpoint=server.endpoint, seed=4)
     assert compiled._pool._packed_replies is not None and plain._pool._packed_replies is None
     taken = []
-    real = compiled._connection.recv_packed
+    connection = compiled._connection
+    waited, round_trip = connection.recv_packed, connection.round_trip_packed
 
-    def counting(*args, **kwargs):
-        arrays = real(*args, **kwargs)
+    def counting_wait(*args):  # pipelined steps
+        arrays = waited(*args)
         taken.append(arrays is not None)
         return arrays
 
-    compiled._connection.recv_packed = counting
+    def counting_round_trip(*args):  # whole-pool steps
+        request_id, arrays = round_trip(*args)
+        taken.append(arrays is not None)
+        return request_id, arrays
+
+    connection.recv_packed, connection.round_trip_packed = counting_wait, counting_round_trip
     compiled.reset()
     plain.reset()
     rng = np.random.default_rng(5)
@@ -227,3 +233,75 @@ def test_pools_take_the_compiled_path_and_see_what_protobuf_sees(server, monkeyp
         compiled.step(np.zeros((2, 5, 9), np.float32))
     compiled.close()
     plain.close()
+
+
+def test_a_step_that_times_out_leaves_the_next_one_its_own_reply(server):
+    """The one-call whole-pool step waits with the connection's timeout like any receive; the
+    late reply, when it comes, is kept apart and the next step gets its own."""
+    import os
+    import signal
+
+    from atcsim.errors import AtcsimTimeout
+
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 4}, 1, endpoint=server.endpoint,
+                            seed=3, timeout_s=30)
+    twin = atcsim.vector_env({"env": "SA", "num_aircraft": 4}, 1, endpoint=server.endpoint,
+                             seed=3)
+    env.reset()
+    twin.reset()
+    assert env._pool._whole_step_decoder is not None
+    actions = env.no_action()
+    for _ in range(3):  # the default timeout, then one set on the fly, on the fast path
+        env.step(actions)
+        twin.step(actions)
+    env._connection.timeout_s = 0.2
+    os.kill(server.process.pid, signal.SIGSTOP)
+    try:
+        with pytest.raises(AtcsimTimeout, match="within 0.2 s"):
+            env.step(actions)
+    finally:
+        os.kill(server.process.pid, signal.SIGCONT)
+    twin.step(actions)  # the step that timed out happened on the server all the same
+    got, want = env.step(actions), twin.step(actions)
+    for a, b in zip(got[:4], want[:4]):
+        assert np.array_equal(a, b)
+    assert len(env._connection._pending) == 1  # the late reply, which nobody waits for
+    env.close()
+    twin.close()
+
+
+def test_splice_writes_what_the_step_encoder_writes():
+    from atcsim.connection import StepEncoder
+
+    encoder = StepEncoder(7, (2, 3, 2))
+    actions = np.arange(12, dtype=np.float32).reshape(2, 3, 2)
+    for request_id in (0, 1, 127, 128, 300, 1 << 35, (1 << 64) - 1):
+        want = encoder.encode(request_id, actions.tobytes())
+        assert _wire.splice(encoder._version, request_id, encoder._body, actions) == want
+        assert _wire.splice(encoder._version, request_id, encoder._body,
+                            actions.tobytes()) == want
+        parsed = pb.Request.FromString(want)
+        assert parsed.request_id == request_id and parsed.step.pool_id == 7
+    with pytest.raises(ValueError, match="not C-contiguous"):  # a strided view
+        _wire.splice(encoder._version, 1, encoder._body, actions[:, ::2])
+    with pytest.raises(OverflowError):
+        _wire.splice(encoder._version, -1, encoder._body, actions)
+
+
+def test_strided_and_other_actions_take_the_general_path(server):
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 4}, 2, endpoint=server.endpoint,
+                            seed=3)
+    twin = atcsim.vector_env({"env": "SA", "num_aircraft": 4}, 2, endpoint=server.endpoint,
+                             seed=3)
+    env.reset()
+    twin.reset()
+    rng = np.random.default_rng(2)
+    for k in range(20):
+        actions = rng.uniform(-1, 1, (2, 4, 4)).astype(np.float32)
+        given = [actions[:, :, ::2], actions[:, :, ::2].astype(np.float64),
+                 actions[:, :, ::2].tolist()][k % 3]
+        got, want = env.step(given), twin.step(np.ascontiguousarray(actions[:, :, ::2]))
+        for a, b in zip(got[:4], want[:4]):
+            assert np.array_equal(a, b)
+    env.close()
+    twin.close()
