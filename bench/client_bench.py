@@ -32,7 +32,7 @@
    fall as it rises.
 
 Usage: .venv/bin/python bench/client_bench.py [--threads 1] [--seconds 2] [--iterations 5000]
-                                             [--server-spin-us 200]
+                                             [--server-spin-us 200] [--round-trips-only]
 """
 
 import argparse
@@ -570,6 +570,8 @@ def main():
     parser.add_argument("--iterations", type=int, default=5000, help="round trips per figure")
     parser.add_argument("--server-spin-us", type=int, default=200,
                         help="--spin-us of the busy-polling server in the round-trip rows")
+    parser.add_argument("--round-trips-only", action="store_true",
+                        help="only the round-trip rows (section 1, under a minute), to repeat them")
     args = parser.parse_args()
 
     whole_run = StealClock()
@@ -586,7 +588,8 @@ def main():
             print(f" client {'sleeps in recv' if not client_spin else 'spins up to 1 ms'}:")
             steps = [StepRoundTrip(server.endpoint, client_spin),
                      StepRoundTrip(spinning.endpoint, client_spin)]
-            echo_rt = EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
+            echoes = [EchoRoundTrip(echo_endpoint, steps[0].response_bytes, client_spin)
+                      for _ in steps]
             # The floors (sleeping client only: they do not spin), and an echo whose server spins
             # as long as the step's server handles a step (measured here first): what any server
             # doing that much work would pay on this machine, sending no more than the echo.
@@ -603,11 +606,17 @@ def main():
             clocks = [ServerClock(server.endpoint), ServerClock(spinning.endpoint)]
             steal = StealClock()
             try:
-                step_plain, step_spin, raw, *floor = interleaved(steps + [echo_rt] + floors,
-                                                                 args.iterations)
-                server_us = [clock.per_request_us() for clock in clocks]
+                # Two groups, each interleaved with an echo of its own: a busy-polling server
+                # among the runners makes the echo beside it faster, not the step (88 against
+                # 96 us in docs/benchmarks.md, "The compiled decoder"), so the sleeping server's
+                # ratio is measured without one.
+                step_plain, raw, *floor = interleaved([steps[0], echoes[0]] + floors,
+                                                      args.iterations)
+                server_us = [clocks[0].per_request_us()]
+                step_spin, raw_beside_spin = interleaved([steps[1], echoes[1]], args.iterations)
+                server_us.append(clocks[1].per_request_us())
             finally:
-                for runner in steps + [echo_rt] + clocks + floors:
+                for runner in steps + echoes + clocks + floors:
                     runner.close()
                 if busy_echo is not None:
                     busy_echo.terminate()
@@ -617,21 +626,28 @@ def main():
                 sleeping_echo_us = raw_med
             print(f"  {'raw zmq echo':<26} median {raw_med:7.1f} us   p99 {raw_p99:7.1f} us "
                   f"({steps[0].response_bytes} B payload each way)")
-            rows = [("step, server sleeps", step_plain),
-                    (f"step, server spins {args.server_spin_us} us", step_spin)]
+            rows = [("step, server sleeps", step_plain, raw)]
             if floor:
-                rows += [("  floor: bytes, no decode", floor[0]),
-                         ("  floor: parse + views", floor[1]),
-                         (f"  echo, server busy {handle_us:.0f} us", floor[2])]
-            for label, samples in rows:
+                rows += [("  floor: bytes, no decode", floor[0], raw),
+                         ("  floor: parse + views", floor[1], raw),
+                         (f"  echo, server busy {handle_us:.0f} us", floor[2], raw)]
+            rows += [("raw echo, spinner's group", raw_beside_spin, None),
+                     (f"step, server spins {args.server_spin_us} us", step_spin, raw_beside_spin)]
+            for label, samples, baseline in rows:
                 med, p99 = percentiles(samples)
+                if baseline is None:
+                    print(f"  {label:<26} median {med:7.1f} us   p99 {p99:7.1f} us")
+                    continue
+                base_med, base_p99 = percentiles(baseline)
                 target = "" if label.startswith("  ") else " (target <= 1.3x)"
                 print(f"  {label:<26} median {med:7.1f} us   p99 {p99:7.1f} us   "
-                      f"ratio {med / raw_med:4.2f}x / {p99 / raw_p99:4.2f}x{target}")
+                      f"ratio {med / base_med:4.2f}x / {p99 / base_p99:4.2f}x{target}")
             for label, (handle, send) in zip(("sleeping", "spinning"), server_us):
                 print(f"  {label} server's own time per step (its stats, mean): handle "
                       f"{handle:5.1f} us + send {send:5.1f} us")
             print(f"  host steal during these round trips: {steal.text()} of the CPU time wanted")
+        if args.round_trips_only:
+            return
         # What of the round trip is the client's own Python, without the socket: the part the
         # floors above cannot separate from its cold caches.
         work = client_work(server.endpoint)
