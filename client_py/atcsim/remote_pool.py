@@ -39,6 +39,9 @@ _LOCAL_HOSTS = ("127.", "localhost", "[::1]")
 # inside the reply message (Batch.packed) they cost less than a slot's bookkeeping (README,
 # "Python client over loopback"). The server uses the same line between message and frame.
 SHARED_MEMORY_MIN_BYTES = 32 << 10
+# A packed blob this large or larger travels in a frame after the message (codec.h,
+# kTensorFrameMinBytes), which atcsim._wire leaves to protobuf.
+TENSOR_FRAME_MIN_BYTES = 32 << 10
 
 
 class _SlotHolder(np.ndarray):
@@ -363,7 +366,7 @@ class RemotePool:
         if (self._packed_replies is not None and self._step_encoder.usable and
                 (self.shared_slots is None or
                  self._packed_layout(num_envs).size < SHARED_MEMORY_MIN_BYTES)):
-            self._whole_step_decoder = self._packed_reply(num_envs)
+            self._whole_step_decoder = self._packed_reply(num_envs)  # None for a framed blob
 
     def _map_slots(self, made: "pb.MakeResponse", required: bool) -> Optional[SharedSlots]:
         """Maps the slots the server made; None where it made none or they cannot be mapped
@@ -487,8 +490,9 @@ class RemotePool:
         try:
             if self._packed_replies is not None and request_id not in self._slot_of:
                 ids = self._ids_in_flight.get(request_id)
-                if ids is not None:
-                    arrays = self.connection.recv_packed(request_id, self._packed_reply(len(ids)))
+                decoder = None if ids is None else self._packed_reply(len(ids))
+                if decoder is not None:
+                    arrays = self.connection.recv_packed(request_id, decoder)
                     if arrays is not None:  # the common reply, decoded in one call
                         del self._ids_in_flight[request_id]
                         return Batch(ids, *arrays[:7], [],
@@ -534,11 +538,14 @@ class RemotePool:
         return layout
 
     def _packed_reply(self, num_envs: int):
-        decoder = self._packed_replies.get(num_envs)
-        if decoder is None:  # one per batch size seen, like the layouts
+        """The compiled decoder of a reply of ``num_envs`` envs; None for a blob that comes in a
+        frame, which it would decline."""
+        decoder = self._packed_replies.get(num_envs, False)
+        if decoder is False:  # one per batch size seen, like the layouts
             layout = self._packed_layout(num_envs)
-            decoder = self._packed_replies[num_envs] = _wire.PackedReply(layout.size,
-                                                                         layout.fields)
+            decoder = self._packed_replies[num_envs] = (
+                _wire.PackedReply(layout.size, layout.fields)
+                if layout.size < TENSOR_FRAME_MIN_BYTES else None)
         return decoder
 
     def reset(self, **kwargs) -> Batch:

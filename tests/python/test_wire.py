@@ -305,3 +305,27 @@ def test_strided_and_other_actions_take_the_general_path(server):
             assert np.array_equal(a, b)
     env.close()
     twin.close()
+
+
+def test_a_blob_in_a_frame_of_its_own_is_left_to_protobuf(server):
+    """16 envs of 20 aircraft make a blob over 32 KiB, which the server sends in a frame after
+    the message: the pool makes no decoder for it, and a half batch, inside the message, gets
+    one; both step as the protobuf path does."""
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 20}, 16, base_seed=1,
+                      shared_memory=False)
+    assert pool._packed_layout(16).size >= remote_pool.TENSOR_FRAME_MIN_BYTES
+    assert pool._packed_layout(8).size < remote_pool.TENSOR_FRAME_MIN_BYTES
+    assert pool._whole_step_decoder is None and pool._packed_reply(16) is None
+    assert pool._packed_reply(8) is not None
+    pool.reset()
+    request_id = pool.step_async(np.zeros((16, 20, 2), np.float32))
+    [(_, ids, frame)] = raw_replies(pool, conn, [request_id])
+    assert frame.more  # the blob follows
+    rest = conn._socket.recv(copy=False)
+    assert not rest.more and len(rest) == pool._packed_layout(16).size
+    full = pool.step(np.zeros((16, 20, 2), np.float32))
+    half = pool.step(np.zeros((8, 20, 2), np.float32), list(range(8)))
+    assert full.obs.shape == (16, 20, 36) and half.obs.shape == (8, 20, 36)
+    pool.close()
+    conn.close()
