@@ -1,13 +1,14 @@
 /* atcsim._wire: the client's hot path for packed replies, compiled.
 
-   A single-env step's round trip from Python is mostly the client's own interpreter work after
-   the reply arrives: parsing the Response with protobuf, making the record and its field views,
+   A single-env step's round trip from Python was mostly the client's own interpreter work after
+   the reply arrived: parsing the Response with protobuf, making the record and its field views,
    and the bookkeeping around them, each step with cold caches because the thread slept through
-   the wait (README, "Why the single env misses"). PackedReply does that work in one call: it
+   the wait (README, "Where the single env stands"). PackedReply does that work in one call: it
    reads the protobuf wire format of the common reply directly (this request's id, an OK status,
-   a step or reset Batch whose tensors are one packed blob) and returns the arrays viewing one
-   copy of the blob. Everything else, such as a reply carrying episode metrics, an error, another
-   request's reply, or bytes it cannot read, it declines (returns None) without consuming
+   a step or reset Batch whose tensors are one packed blob in the message) and returns the arrays
+   viewing one copy of the blob, and the episode metrics as metrics_to_dict makes them.
+   Everything else, such as an error, another request's reply, a blob in a frame or a
+   shared-memory slot, or bytes it cannot read, it declines (returns None) without consuming
    anything, and the caller decodes the reply with protobuf as before. So this module decides
    nothing the pure-Python path does not, and the client works without it. splice writes the step
    request the same way, in one call from the actions array. */
@@ -19,7 +20,7 @@
 #include <stdint.h>
 #include <string.h>
 
-enum { kMaxFields = 8, kMaxDims = 4 };
+enum { kMaxFields = 8, kMaxDims = 4, kMaxEpisodes = 256 };
 
 /* Field numbers of atcsim.v1 (proto/atcsim/v1/atcsim.proto). */
 enum {
@@ -29,6 +30,7 @@ enum {
   kResponseStep = 13,
   kStatusCode = 1,
   kTensorShape = 2,
+  kMetricsActionsPerAircraft = 6,
   kBatchEnvIds = 1,
   kBatchEpisodes = 8,
   kBatchPacked = 11,
@@ -77,10 +79,12 @@ static uint64_t NextField(const uint8_t** p, const uint8_t* end, int* wire_type,
       break;
     case kFixed64:
       if (end - *p < 8) return 0;
+      *data = *p;
       *p += 8;
       break;
     case kFixed32:
       if (end - *p < 4) return 0;
+      *data = *p;
       *p += 4;
       break;
     case kLengthDelimited:
@@ -120,18 +124,31 @@ static int WellFormed(const uint8_t* p, const uint8_t* end, uint64_t packed) {
   return 1;
 }
 
-/* The packed blob of a Batch, or NULL where the batch has what only the protobuf path handles
-   (episode metrics, a shared-memory slot) or is malformed. Its Tensors are checked only for
-   being well formed: in a packed batch the layout, not they, says where each array lies. */
-static const uint8_t* PackedBlob(const uint8_t* p, const uint8_t* end, uint64_t* size) {
+/* Where a Batch's episode metrics lie. */
+typedef struct {
+  int count;
+  const uint8_t* begin[kMaxEpisodes];
+  const uint8_t* end[kMaxEpisodes];
+} Episodes;
+
+/* The packed blob of a Batch, with its episode metrics in *episodes; NULL where the batch has
+   what only the protobuf path handles (a shared-memory slot, more than kMaxEpisodes episodes)
+   or is malformed. Its Tensors are checked only for being well formed: in a packed batch the
+   layout, not they, says where each array lies. */
+static const uint8_t* PackedBlob(const uint8_t* p, const uint8_t* end, uint64_t* size,
+                                 Episodes* episodes) {
   const uint8_t* blob = NULL;
+  episodes->count = 0;
   while (p < end) {
     int wire_type;
     uint64_t varint, length = 0;
     const uint8_t* data = NULL;
     const uint64_t field = NextField(&p, end, &wire_type, &varint, &data, &length);
-    if (field == 0 || field == kBatchEpisodes || field == kBatchSharedSlot) return NULL;
-    if (wire_type != kLengthDelimited) continue; /* protobuf keeps it as an unknown field */
+    if (field == 0 || field == kBatchSharedSlot) return NULL;
+    if (wire_type != kLengthDelimited) {
+      if (field == kBatchEpisodes) return NULL; /* unknown to protobuf: keep to its path */
+      continue;                                 /* protobuf keeps it as an unknown field */
+    }
     if (field == kBatchPacked) {
       blob = data;
       *size = length;
@@ -139,9 +156,121 @@ static const uint8_t* PackedBlob(const uint8_t* p, const uint8_t* end, uint64_t*
       if (!PackedVarints(data, data + length)) return NULL;
     } else if ((field >= 2 && field <= 7) || field == 9 || field == 10) { /* Tensors */
       if (!WellFormed(data, data + length, kTensorShape)) return NULL;
+    } else if (field == kBatchEpisodes) {
+      if (episodes->count == kMaxEpisodes ||
+          !WellFormed(data, data + length, kMetricsActionsPerAircraft)) {
+        return NULL;
+      }
+      episodes->begin[episodes->count] = data;
+      episodes->end[episodes->count++] = data + length;
     }
   }
   return blob;
+}
+
+/* The keys of an episode's dict, in metrics_to_dict's order, by EpisodeMetrics field number
+   (1-13); made at import. */
+static PyObject* metric_keys[14];
+static const char* const kMetricNames[14] = {NULL,
+                                             "env_id",
+                                             "seed",
+                                             "num_aircraft",
+                                             "intrusions",
+                                             "actions",
+                                             "actions_per_aircraft",
+                                             "distance_overhead",
+                                             "steps",
+                                             "aircraft_exited",
+                                             "episode_return",
+                                             "terminated",
+                                             "truncated",
+                                             "closed_by_autoreset"};
+
+/* Appends an int32 field's value (the low 32 bits of its varint, as protobuf reads it). */
+static int AppendInt32(PyObject* list, uint64_t varint) {
+  PyObject* item = PyLong_FromLong((int32_t)(uint32_t)varint);
+  if (item == NULL) return -1;
+  const int result = PyList_Append(list, item);
+  Py_DECREF(item);
+  return result;
+}
+
+/* One EpisodeMetrics (already checked well formed) as metrics_to_dict makes it: protobuf's
+   values for each field type, the last occurrence of a scalar winning, a field of another wire
+   type ignored as protobuf ignores it, and the repeated field packed or not. */
+static PyObject* EpisodeDict(const uint8_t* p, const uint8_t* end) {
+  uint64_t values[14] = {0};
+  double doubles[14] = {0};
+  PyObject* per_aircraft = PyList_New(0);
+  if (per_aircraft == NULL) return NULL;
+  while (p < end) {
+    int wire_type;
+    uint64_t varint = 0, length = 0;
+    const uint8_t* data = NULL;
+    const uint64_t field = NextField(&p, end, &wire_type, &varint, &data, &length);
+    if (field == kMetricsActionsPerAircraft && wire_type == kVarint) {
+      if (AppendInt32(per_aircraft, varint) < 0) {
+        Py_DECREF(per_aircraft);
+        return NULL;
+      }
+    } else if (field == kMetricsActionsPerAircraft && wire_type == kLengthDelimited) {
+      uint64_t v;
+      for (const uint8_t* q = data; q < data + length && ReadVarint(&q, data + length, &v);) {
+        if (AppendInt32(per_aircraft, v) < 0) {
+          Py_DECREF(per_aircraft);
+          return NULL;
+        }
+      }
+    } else if (field == 7 || field == 10) {
+      if (wire_type == kFixed64) memcpy(&doubles[field], data, 8);
+    } else if (field >= 1 && field <= 13 && wire_type == kVarint) {
+      values[field] = varint;
+    }
+  }
+  PyObject* dict = PyDict_New();
+  if (dict == NULL) {
+    Py_DECREF(per_aircraft);
+    return NULL;
+  }
+  for (int f = 1; f <= 13; ++f) {
+    PyObject* value;
+    switch (f) {
+      case 1: /* uint32 */
+        value = PyLong_FromUnsignedLong((uint32_t)values[f]);
+        break;
+      case 2: /* uint64 */
+        value = PyLong_FromUnsignedLongLong(values[f]);
+        break;
+      case 4:
+      case 5: /* int64 */
+        value = PyLong_FromLongLong((int64_t)values[f]);
+        break;
+      case 6:
+        value = per_aircraft;
+        Py_INCREF(value);
+        break;
+      case 7:
+      case 10:
+        value = PyFloat_FromDouble(doubles[f]);
+        break;
+      case 11:
+      case 12:
+      case 13:
+        value = PyBool_FromLong(values[f] != 0);
+        break;
+      default: /* int32 */
+        value = PyLong_FromLong((int32_t)(uint32_t)values[f]);
+    }
+    if (value == NULL || PyDict_SetItem(dict, metric_keys[f], value) < 0) {
+      Py_XDECREF(value);
+      Py_DECREF(dict);
+      Py_DECREF(per_aircraft);
+      return NULL;
+    }
+    Py_DECREF(value);
+  }
+  Py_DECREF(per_aircraft);
+  return dict;
 }
 
 /* 0 for an OK status without text (what the server sends), 1 for any other (an error, or a
@@ -222,7 +351,8 @@ static int PackedReply_init(PackedReply* self, PyObject* args, PyObject* kwargs)
   return 0;
 }
 
-/* The arrays of a reply that PackedReply takes whole, as a tuple; None otherwise. */
+/* The arrays and the episodes of a reply that PackedReply takes whole, as a tuple; None
+   otherwise. */
 static PyObject* PackedReply_call(PackedReply* self, PyObject* args, PyObject* kwargs) {
   PyObject* message;
   unsigned long long request_id;
@@ -258,8 +388,9 @@ static PyObject* PackedReply_call(PackedReply* self, PyObject* args, PyObject* k
       ok = 0;
     }
   }
+  Episodes episodes;
   if (ok && batch != NULL && id == request_id) {
-    blob = PackedBlob(batch, batch_end, &blob_size);
+    blob = PackedBlob(batch, batch_end, &blob_size, &episodes);
   }
   if (blob == NULL || blob_size != (uint64_t)self->size) {
     PyBuffer_Release(&view);
@@ -268,13 +399,22 @@ static PyObject* PackedReply_call(PackedReply* self, PyObject* args, PyObject* k
   /* One copy, which every array views: its data is 16-byte aligned, so the layout's fields are
      aligned, and the reply's frame goes as soon as the caller drops it. */
   PyObject* owner = PyBytes_FromStringAndSize((const char*)blob, (Py_ssize_t)blob_size);
-  PyBuffer_Release(&view);
-  if (owner == NULL) return NULL;
-  PyObject* out = PyTuple_New(self->num_fields);
+  PyObject* metrics = owner == NULL ? NULL : PyList_New(episodes.count);
+  for (int e = 0; metrics != NULL && e < episodes.count; ++e) {
+    PyObject* dict = EpisodeDict(episodes.begin[e], episodes.end[e]);
+    if (dict == NULL)
+      Py_CLEAR(metrics);
+    else
+      PyList_SET_ITEM(metrics, e, dict);
+  }
+  PyBuffer_Release(&view); /* the episodes read it */
+  PyObject* out = metrics == NULL ? NULL : PyTuple_New(self->num_fields + 1);
   if (out == NULL) {
-    Py_DECREF(owner);
+    Py_XDECREF(metrics);
+    Py_XDECREF(owner);
     return NULL;
   }
+  PyTuple_SET_ITEM(out, self->num_fields, metrics);
   char* base = PyBytes_AS_STRING(owner);
   for (int i = 0; i < self->num_fields; ++i) {
     const Field* f = &self->fields[i];
@@ -305,9 +445,9 @@ static PyTypeObject PackedReplyType = {
         "PackedReply(size, fields): decodes the packed replies of one batch shape. fields: "
         "(offset, dtype, shape) of each array in the size-byte blob. Called with a reply's bytes "
         "(any buffer) and the request id it must answer, it returns the arrays, read-only views "
-        "of one copy of the blob, or None for a reply it leaves to protobuf: another request's, "
-        "an error, one with episode metrics or a shared-memory slot, a blob of another size, or "
-        "bytes it cannot read."),
+        "of one copy of the blob, followed by the list of the episode metrics dicts; or None for "
+        "a reply it leaves to protobuf: another request's, an error, one with a shared-memory "
+        "slot, a blob of another size, or bytes it cannot read."),
     .tp_basicsize = sizeof(PackedReply),
     .tp_flags = Py_TPFLAGS_DEFAULT,
     .tp_new = PyType_GenericNew,
@@ -373,6 +513,12 @@ static struct PyModuleDef kModule = {
 
 PyMODINIT_FUNC PyInit__wire(void) {
   import_array();
+  for (int f = 1; f <= 13; ++f) {
+    if (metric_keys[f] == NULL &&
+        (metric_keys[f] = PyUnicode_InternFromString(kMetricNames[f])) == NULL) {
+      return NULL;
+    }
+  }
   if (PyType_Ready(&PackedReplyType) < 0) return NULL;
   PyObject* module = PyModule_Create(&kModule);
   if (module == NULL) return NULL;

@@ -224,10 +224,10 @@ class Connection:
         return (getattr(response, body) if body else None), frames
 
     def recv_packed(self, request_id: int, decoder, timeout_s: float | None = None):
-        """The arrays of ``request_id``'s reply where ``decoder`` (an ``atcsim._wire.PackedReply``)
-        takes it whole, else None: the reply is then kept for ``recv_with_frames``, which reads
-        it with protobuf. What the decoder declines (another request's reply, an error, episode
-        metrics, a reply in frames) is never lost, only slower."""
+        """What ``decoder`` (an ``atcsim._wire.PackedReply``) makes of ``request_id``'s reply (the
+        arrays, then the episode metrics) where it takes it whole, else None: the reply is then
+        kept for ``recv_with_frames``, which reads it with protobuf. What the decoder declines
+        (another request's reply, an error, a reply in frames) is never lost, only slower."""
         if request_id in self._pending or request_id not in self._outstanding:
             return None
         frame = self._receive_frame(timeout_s)

@@ -495,7 +495,7 @@ class RemotePool:
                     arrays = self.connection.recv_packed(request_id, decoder)
                     if arrays is not None:  # the common reply, decoded in one call
                         del self._ids_in_flight[request_id]
-                        return Batch(ids, *arrays[:7], [],
+                        return Batch(ids, *arrays[:7], arrays[-1],
                                      arrays[7] if self.with_state else None)
             body, frames = self.connection.recv_with_frames(request_id)
         except AtcsimTimeout:
@@ -559,11 +559,11 @@ class RemotePool:
                 actions.dtype == _F32 and actions.shape == self._step_encoder.shape and
                 actions.flags.c_contiguous):
             # The common case in as few calls as it takes; what the decoder declines (an error,
-            # episode metrics) is waited for and decoded as any reply is.
+            # another request's reply) is waited for and decoded as any reply is.
             request_id, arrays = self.connection.round_trip_packed(self._step_encoder, actions,
                                                                    decoder)
             if arrays is not None:
-                return Batch(self._all_ids, *arrays[:7], [],
+                return Batch(self._all_ids, *arrays[:7], arrays[-1],
                              arrays[7] if self.with_state else None)
             self._ids_in_flight[request_id] = self._all_ids
             return self.wait(request_id)

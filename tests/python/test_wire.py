@@ -41,34 +41,34 @@ def protobuf_batch(pool, conn, frame, ids):
 @pytest.mark.parametrize("with_state", [False, True])
 def test_every_reply_it_takes_decodes_as_protobuf_does(server, with_state):
     """Resets, full and partial steps, through episode ends: the compiled arrays equal the
-    protobuf path's bit for bit, with its dtypes, shapes and flags, and it declines exactly the
-    replies that carry episode metrics."""
+    protobuf path's bit for bit, with its dtypes, shapes and flags, and so do the episode
+    metrics, value for value and type for type."""
     conn = Connection(server.endpoint, timeout_s=30)
     pool = RemotePool(conn, {"env": "PA", "num_aircraft": 5}, 4, base_seed=3,
                       with_state=with_state, shared_memory=False)
     rng = np.random.default_rng(8)
     requests = [pool.reset_async()]
-    for k in range(600):
+    for k in range(1500):
         ids = None if k % 4 else [3, 1]
         actions = rng.uniform(-1, 1, (4 if ids is None else 2, 5, 1)).astype(np.float32)
         requests.append(pool.step_async(actions, ids))
-    taken = declined = 0
+    with_episodes = 0
     for request_id, ids, frame in raw_replies(pool, conn, requests):
         want = protobuf_batch(pool, conn, frame, ids)
         got = pool._packed_reply(len(ids))(frame, request_id)
-        if want.episodes:
-            assert got is None
-            declined += 1
-            continue
-        assert got is not None and len(got) == (8 if with_state else 7)
-        taken += 1
-        for name, array in zip(FIELDS, got):
+        assert got is not None and len(got) == (9 if with_state else 8)
+        assert got[-1] == want.episodes
+        for dict_got, dict_want in zip(got[-1], want.episodes):
+            assert list(dict_got) == list(dict_want)
+            assert [type(v) for v in dict_got.values()] == [type(v) for v in dict_want.values()]
+        with_episodes += len(want.episodes) > 0
+        for name, array in zip(FIELDS, got[:-1]):
             other = getattr(want, name)
             assert array.dtype == other.dtype and array.shape == other.shape, name
             assert array.tobytes() == other.tobytes(), name
             assert array.flags.aligned and array.flags.c_contiguous, name
             assert not array.flags.writeable and not array.flags.owndata, name
-    assert taken > 400 and declined > 0
+    assert with_episodes > 5
     pool.close()
     conn.close()
 
@@ -119,34 +119,49 @@ def test_it_declines_what_only_protobuf_handles(server):
 
 
 def test_damaged_bytes_are_declined_or_read_as_protobuf_reads_them(server):
-    """Every prefix of a reply and 3 000 with a byte or two changed: where the decoder returns
-    arrays, protobuf parses the bytes as the same OK reply to this request with that blob."""
+    """Every prefix of two replies (a reset's, and a step's with episode metrics) and 3 000 of
+    each with a byte or two changed, half of them before the blob, where the header and the
+    metrics lie: where the decoder returns anything, protobuf parses the bytes as the same OK
+    reply to this request, with that blob and those metrics."""
     conn = Connection(server.endpoint, timeout_s=30)
-    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 4}, 1, base_seed=2,
+    pool = RemotePool(conn, {"env": "PA", "num_aircraft": 3}, 1, base_seed=2,
                       shared_memory=False)
     request_id = pool.reset_async()
-    [(_, ids, frame)] = raw_replies(pool, conn, [request_id])
-    good = bytes(frame.bytes)
+    replies = [raw_replies(pool, conn, [request_id])[0]]
+    while len(replies) < 2:
+        request_id = pool.step_async(np.ones((1, 3, 1), np.float32))
+        reply = raw_replies(pool, conn, [request_id])[0]
+        if pb.Response.FromString(reply[2].bytes).step.episodes:
+            replies.append(reply)
     decoder = pool._packed_reply(1)
     rng = np.random.default_rng(0)
-    damaged = [good[:n] for n in range(len(good))]
-    for _ in range(3000):
-        b = bytearray(good)
-        for _ in range(rng.integers(1, 3)):
-            b[rng.integers(len(b))] = rng.integers(256)
-        damaged.append(bytes(b))
-    accepted = 0
-    for data in damaged:
-        got = decoder(data, request_id)
-        if got is None:
-            continue
-        accepted += 1
-        reply = pb.Response.FromString(data)  # must parse: the decoder read it as well formed
-        assert reply.request_id == request_id and reply.status.code == pb.OK
-        batch = getattr(reply, reply.WhichOneof("body"))
-        assert not batch.episodes and not batch.HasField("shared_slot")
-        assert got[0].base == batch.packed
-    assert accepted > 1000  # most changes fall in the blob, which any bytes may fill
+    accepted = with_metrics = 0
+    for request_id, _, frame in replies:
+        good = bytes(frame.bytes)
+        blob_at = good.find(getattr(pb.Response.FromString(good),
+                                    "reset" if request_id == replies[0][0] else "step").packed)
+        damaged = [good[:n] for n in range(len(good))]
+        for k in range(3000):
+            b = bytearray(good)
+            for _ in range(rng.integers(1, 3)):
+                b[rng.integers(blob_at if k % 2 else len(b))] = rng.integers(256)
+            damaged.append(bytes(b))
+        for data in damaged:
+            got = decoder(data, request_id)
+            if got is None:
+                continue
+            accepted += 1
+            reply = pb.Response.FromString(data)  # must parse: the decoder read it well formed
+            assert reply.request_id == request_id and reply.status.code == pb.OK
+            batch = getattr(reply, reply.WhichOneof("body"))
+            assert not batch.HasField("shared_slot")
+            assert got[0].base == batch.packed
+            want = [remote_pool.metrics_to_dict(m) for m in batch.episodes]
+            assert repr(got[-1]) == repr(want)  # NaN-safe, and exact for floats
+            assert [[type(v) for v in d.values()] for d in got[-1]] == [
+                [type(v) for v in d.values()] for d in want]
+            with_metrics += len(want) > 0
+    assert accepted > 2000 and with_metrics > 500
     pool.close()
     conn.close()
 
@@ -228,7 +243,9 @@ def test_pools_take_the_compiled_path_and_see_what_protobuf_sees(server, monkeyp
         assert cinfo["episodes"] == pinfo["episodes"]
         episodes += len(cinfo["episodes"])
     assert episodes > 0
-    assert sum(taken) > 300 and not all(taken)
+    # Every whole-pool step, episode ends included; a pipelined wait whose reply came while
+    # another was awaited finds it kept, which the protobuf path then reads.
+    assert sum(taken) >= 360 and not all(taken)
     with pytest.raises(AtcsimError, match="actions"):  # an error still raises, named
         compiled.step(np.zeros((2, 5, 9), np.float32))
     compiled.close()
@@ -327,5 +344,43 @@ def test_a_blob_in_a_frame_of_its_own_is_left_to_protobuf(server):
     full = pool.step(np.zeros((16, 20, 2), np.float32))
     half = pool.step(np.zeros((8, 20, 2), np.float32), list(range(8)))
     assert full.obs.shape == (16, 20, 36) and half.obs.shape == (8, 20, 36)
+    pool.close()
+    conn.close()
+
+
+def test_metrics_at_the_edges_of_their_types_read_as_protobuf_reads_them(server):
+    """Episode metrics written by hand: every field at an extreme of its type, the repeated one
+    both packed and not, an unknown field and a known one of another wire type (which protobuf
+    ignores), a scalar given twice (the last wins)."""
+    from atcsim.connection import varint
+
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "SA", "num_aircraft": 4}, 1, base_seed=2,
+                      shared_memory=False)
+    request_id = pool.reset_async()
+    [(_, _, frame)] = raw_replies(pool, conn, [request_id])
+    reply = pb.Response.FromString(frame.bytes)
+    metrics = pb.EpisodeMetrics(
+        env_id=(1 << 32) - 1, seed=(1 << 64) - 1, num_aircraft=-(1 << 31), intrusions=-5,
+        actions=1 << 40, actions_per_aircraft=[-1, 0, (1 << 31) - 1], distance_overhead=-0.0,
+        steps=(1 << 31) - 1, aircraft_exited=-7, episode_return=float("-inf"), terminated=True,
+        truncated=False, closed_by_autoreset=True).SerializeToString()
+    metrics += (varint(6 << 3) + varint(42)                     # the repeated field, unpacked
+                + varint(99 << 3 | 2) + varint(3) + b"abc"      # an unknown field
+                + varint(3 << 3 | 5) + b"\x01\x02\x03\x04"      # num_aircraft as fixed32
+                + varint(4 << 3) + varint(9)                    # intrusions again: 9 wins
+                + varint(7 << 3) + varint(1)                    # a double as a varint
+                + varint(11 << 3) + varint(2))                  # a bool written as 2
+    batch = reply.reset.SerializeToString() + varint(8 << 3 | 2) + varint(len(metrics)) + metrics
+    head = pb.Response(request_id=request_id)
+    head.status.SetInParent()
+    data = (head.SerializeToString() + varint(12 << 3 | 2) + varint(len(batch)) + batch)
+    want = [remote_pool.metrics_to_dict(m)
+            for m in pb.Response.FromString(data).reset.episodes]
+    assert want[0]["intrusions"] == 9 and want[0]["actions_per_aircraft"][-1] == 42
+    got = pool._packed_reply(1)(data, request_id)
+    assert got is not None
+    assert repr(got[-1]) == repr(want)
+    assert [type(v) for v in got[-1][0].values()] == [type(v) for v in want[0].values()]
     pool.close()
     conn.close()
