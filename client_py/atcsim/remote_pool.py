@@ -555,8 +555,10 @@ class RemotePool:
     def step(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> Batch:
         """Steps envs and waits."""
         decoder = self._whole_step_decoder
+        # `is _F32`: numpy's float32 dtype is one object, and an identity test costs least; an
+        # equal dtype that is not it takes the general path.
         if (decoder is not None and env_ids is None and type(actions) is np.ndarray and
-                actions.dtype == _F32 and actions.shape == self._step_encoder.shape and
+                actions.dtype is _F32 and actions.shape == self._step_encoder.shape and
                 actions.flags.c_contiguous):
             # The common case in as few calls as it takes; what the decoder declines (an error,
             # another request's reply) is waited for and decoded as any reply is.
