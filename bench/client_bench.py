@@ -608,8 +608,8 @@ def main():
             try:
                 # Two groups, each interleaved with an echo of its own: a busy-polling server
                 # among the runners makes the echo beside it faster, not the step (88 against
-                # 96 us in docs/benchmarks.md, "The compiled decoder"), so the sleeping server's
-                # ratio is measured without one.
+                # 96 us in docs/benchmarks.md, "2026-12-18: the compiled decoder"), so the
+                # sleeping server's ratio is measured without one.
                 step_plain, raw, *floor = interleaved([steps[0], echoes[0]] + floors,
                                                       args.iterations)
                 server_us = [clocks[0].per_request_us()]

@@ -245,7 +245,8 @@ class Connection:
         of them) and waits for its reply as ``recv_packed`` does; returns ``(request_id, arrays
         or None)``. A single env's step in one call, needing atcsim._wire: each Python call on
         the way costs a round trip about a microsecond, since the thread runs with cold caches
-        after the wait (bench/round_trip_split.py)."""
+        after the wait (bench/round_trip_split.py). So the receive after the send is
+        ``recv_packed``'s written out rather than called; a change to one is owed to the other."""
         request_id = next(self._ids)
         payload = _splice(encoder._version, request_id, encoder._body, data)
         socket = self._socket
