@@ -190,27 +190,37 @@ void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, Te
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
 }
 
-Status DecodeActions(const v1::Tensor& t, size_t envs, const EnvSpec& spec,
+ActionsView ActionsFromProto(const v1::Tensor& tensor) {
+  ActionsView view;
+  view.dtype = tensor.dtype();
+  view.shape = tensor.shape().data();
+  view.rank = tensor.shape_size();
+  view.data = tensor.data().data();
+  view.bytes = tensor.data().size();
+  return view;
+}
+
+Status DecodeActions(const ActionsView& t, size_t envs, const EnvSpec& spec,
                      std::vector<float>* out) {
-  if (t.dtype() != v1::FLOAT32) {
-    return InvalidField("actions.dtype", v1::DType_Name(t.dtype()), "must be FLOAT32");
+  if (t.dtype != v1::FLOAT32) {
+    return InvalidField("actions.dtype", v1::DType_Name(static_cast<v1::DType>(t.dtype)),
+                        "must be FLOAT32");
   }
   const int64_t want[3] = {static_cast<int64_t>(envs), spec.num_agents, spec.action_dim};
-  if (t.shape_size() != 3 || t.shape(0) != want[0] || t.shape(1) != want[1] ||
-      t.shape(2) != want[2]) {
+  if (t.rank != 3 || t.shape[0] != want[0] || t.shape[1] != want[1] || t.shape[2] != want[2]) {
     std::string got;  // only for the message: the hot path builds no strings
-    for (int i = 0; i < t.shape_size(); ++i) got += (i ? "," : "") + std::to_string(t.shape(i));
+    for (int i = 0; i < t.rank; ++i) got += (i ? "," : "") + std::to_string(t.shape[i]);
     return InvalidField("actions.shape", "[" + got + "]",
                         "must be [" + std::to_string(want[0]) + "," + std::to_string(want[1]) +
                             "," + std::to_string(want[2]) + "] (envs, agents, action_dim)");
   }
   const size_t count = envs * spec.num_agents * spec.action_dim;
-  if (t.data().size() != count * sizeof(float)) {
-    return InvalidField("actions.data.size", t.data().size(),
+  if (t.bytes != count * sizeof(float)) {
+    return InvalidField("actions.data.size", t.bytes,
                         "must be " + std::to_string(count * sizeof(float)) + " bytes");
   }
   out->resize(count);
-  if (count) std::memcpy(out->data(), t.data().data(), count * sizeof(float));
+  if (count) std::memcpy(out->data(), t.data, count * sizeof(float));
   return Status::Ok();
 }
 

@@ -8,6 +8,7 @@
 #include "atcsim/v1/atcsim.pb.h"
 #include "server/env/env_config.h"
 #include "server/pool/pool.h"
+#include "server/service/step_wire.h"
 
 namespace atcsim {
 
@@ -70,9 +71,12 @@ void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
                   TensorLayout layout = TensorLayout::kInline,
                   std::vector<TensorFrame>* frames = nullptr);
 
+// A parsed actions tensor as ReadStepRequest gives one; it points into `tensor`.
+ActionsView ActionsFromProto(const v1::Tensor& tensor);
+
 // Checks an actions tensor (FLOAT32, shape [envs, agents, action_dim], matching byte count) and
 // copies it out; the error names what was wrong.
-Status DecodeActions(const v1::Tensor& tensor, size_t envs, const EnvSpec& spec,
+Status DecodeActions(const ActionsView& actions, size_t envs, const EnvSpec& spec,
                      std::vector<float>* out);
 
 // The wire form of a status.

@@ -61,32 +61,36 @@ void Service::DetachBatch() {
   if (response_.has_reset()) (void)response_.unsafe_arena_release_reset();
 }
 
-Status Service::CheckReplySlot(const v1::Request& request, const PoolEntry& entry) const {
-  if (!request.has_reply_slot()) return Status::Ok();
+std::optional<uint32_t> Service::ReplySlotOf(const v1::Request& request) {
+  if (!request.has_reply_slot()) return std::nullopt;
+  return request.reply_slot();
+}
+
+Status Service::CheckReplySlot(std::optional<uint32_t> slot, const PoolEntry& entry) const {
+  if (!slot) return Status::Ok();
   if (entry.slots == 0) {
-    return InvalidField("reply_slot", request.reply_slot(),
-                        "this pool was made without shared_memory_slots");
+    return InvalidField("reply_slot", *slot, "this pool was made without shared_memory_slots");
   }
-  if (request.reply_slot() >= entry.slots) {
-    return InvalidField("reply_slot", request.reply_slot(),
+  if (*slot >= entry.slots) {
+    return InvalidField("reply_slot", *slot,
                         "must be below the pool's " + std::to_string(entry.slots) + " slots");
   }
   return Status::Ok();
 }
 
-char* Service::ReplySlot(const v1::Request& request, PoolEntry& entry) {
-  if (!request.has_reply_slot()) return nullptr;
-  return entry.shared->data() + size_t{request.reply_slot()} * entry.slot_bytes;
+char* Service::ReplySlot(std::optional<uint32_t> slot, PoolEntry& entry) {
+  if (!slot) return nullptr;
+  return entry.shared->data() + size_t{*slot} * entry.slot_bytes;
 }
 
-void Service::ReplyBatch(PoolEntry& entry, bool reset, const v1::Request& request) {
+void Service::ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> reply_slot) {
   ClearBatchKeepingBuffers(&batch_);
-  if (char* slot = ReplySlot(request, entry)) {
+  if (char* slot = ReplySlot(reply_slot, entry)) {
     BatchToProto(entry.result, entry.pool->spec(), &batch_, TensorLayout::kShared, &reply_frames_);
     // The observations are there already (ObsInReplySlot): WriteFramePieces skips them.
     WriteFramePieces(reply_frames_.data(), reply_frames_.data() + reply_frames_.size(), slot);
     reply_frames_.clear();
-    batch_.set_shared_slot(request.reply_slot());
+    batch_.set_shared_slot(*reply_slot);
     // The client maps the object before it names a slot, so the name has served its purpose:
     // without it, a server that dies leaves nothing behind in /dev/shm.
     entry.shared->Unlink();
@@ -145,25 +149,33 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
                                                       " bytes is over the limit of " +
                                                       std::to_string(options_.max_request_bytes)));
   }
-  request_arena_.Reset();  // the last request's messages go; the first block stays
-  v1::Request& request = *google::protobuf::Arena::CreateMessage<v1::Request>(&request_arena_);
-  if (size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
-      !request.ParseFromArray(data, static_cast<int>(size))) {
-    return ErrorResponse(
-        0, Status(StatusCode::kProtocol, "the request is not a valid atcsim.v1.Request message"));
+  // A step in the encoding protobuf writes is read without protobuf (step_wire.h); any other
+  // request, and a step encoded otherwise, is parsed by protobuf.
+  const bool read_step = ReadStepRequest(data, size, &step_);
+  v1::Request* request = nullptr;
+  if (!read_step) {
+    request_arena_.Reset();  // the last request's messages go; the first block stays
+    request = google::protobuf::Arena::CreateMessage<v1::Request>(&request_arena_);
+    if (size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
+        !request->ParseFromArray(data, static_cast<int>(size))) {
+      return ErrorResponse(
+          0, Status(StatusCode::kProtocol, "the request is not a valid atcsim.v1.Request message"));
+    }
   }
-  if (request.protocol_version() != kProtocolVersion) {
+  const uint32_t protocol_version =
+      read_step ? step_.protocol_version : request->protocol_version();
+  const uint64_t request_id = read_step ? step_.request_id : request->request_id();
+  const bool batch = read_step || request->has_step() || request->has_reset();
+  if (protocol_version != kProtocolVersion) {
     return ErrorResponse(
-        request.request_id(),
-        FieldError(StatusCode::kProtocol, "protocol_version", request.protocol_version(),
-                   "this server speaks version " + std::to_string(kProtocolVersion)));
+        request_id, FieldError(StatusCode::kProtocol, "protocol_version", protocol_version,
+                               "this server speaks version " + std::to_string(kProtocolVersion)));
   }
-  if (unsent_reply_bytes > options_.max_unsent_reply_bytes &&
-      (request.has_step() || request.has_reset())) {
+  if (unsent_reply_bytes > options_.max_unsent_reply_bytes && batch) {
     // Memory, not fairness: a client that sends steps without reading the replies would
     // otherwise make the server hold every reply until it runs out of memory.
     return ErrorResponse(
-        request.request_id(),
+        request_id,
         Status(StatusCode::kResourceExhausted,
                std::to_string(unsent_reply_bytes) +
                    " bytes of this client's earlier replies are still unsent, over the cap of " +
@@ -177,12 +189,19 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
   // Every field of Response is reset here: a new one must be added.
   response_.clear_body();
   response_.mutable_status()->Clear();
-  response_.set_request_id(request.request_id());
-  Status status =
-      request.has_reply_slot() && !request.has_step() && !request.has_reset()
-          ? InvalidField("reply_slot", request.reply_slot(), "is for reset and step requests only")
-          : Dispatch(client, request, now_s, &response_);
-  if (!status.ok()) return ErrorResponse(request.request_id(), status);
+  response_.set_request_id(request_id);
+  Status status;
+  if (read_step) {
+    status = Step(client, step_.pool_id, step_.env_ids, step_.actions,
+                  step_.has_reply_slot ? std::optional<uint32_t>(step_.reply_slot) : std::nullopt,
+                  now_s);
+  } else if (request->has_reply_slot() && !batch) {
+    status =
+        InvalidField("reply_slot", request->reply_slot(), "is for reset and step requests only");
+  } else {
+    status = Dispatch(client, *request, now_s, &response_);
+  }
+  if (!status.ok()) return ErrorResponse(request_id, status);
   StatusToProto(status, response_.mutable_status());
   response_.SerializeToString(&serialized_);
   DetachBatch();
@@ -325,31 +344,18 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
                       "scenario_indices");
       }
       std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
-      ATCSIM_RETURN_IF_ERROR(CheckReplySlot(request, *entry));
-      const ObsInReplySlot in_slot(&entry->result.obs, ReplySlot(request, *entry),
-                                   entry->slot_bytes);
+      const std::optional<uint32_t> slot = ReplySlotOf(request);
+      ATCSIM_RETURN_IF_ERROR(CheckReplySlot(slot, *entry));
+      const ObsInReplySlot in_slot(&entry->result.obs, ReplySlot(slot, *entry), entry->slot_bytes);
       ATCSIM_RETURN_IF_ERROR(entry->pool->Reset(ids, spec, &threads_, &entry->result));
-      ReplyBatch(*entry, /*reset=*/true, request);
+      ReplyBatch(*entry, /*reset=*/true, slot);
       return Status::Ok();
     }
     case v1::Request::kStep: {
       const v1::StepRequest& req = request.step();
-      PoolEntry* entry;
-      ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
-      entry->last_used_s = now_s;
-      ATCSIM_RETURN_IF_ERROR(CheckReplySlot(request, *entry));
-      const size_t envs = req.env_ids_size() ? req.env_ids_size() : entry->pool->num_envs();
-      std::vector<float>& actions = actions_;  // reused: no allocation per step
-      ATCSIM_RETURN_IF_ERROR(DecodeActions(req.actions(), envs, entry->pool->spec(), &actions));
-      std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
-      const ObsInReplySlot in_slot(&entry->result.obs, ReplySlot(request, *entry),
-                                   entry->slot_bytes);
-      ATCSIM_RETURN_IF_ERROR(
-          entry->pool->Step(ids, actions.data(), actions.size(), &threads_, &entry->result));
-      env_steps_ += envs;
-      for (uint8_t a : entry->result.active) agent_steps_ += a;
-      ReplyBatch(*entry, /*reset=*/false, request);
-      return Status::Ok();
+      const std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+      return Step(client, req.pool_id(), ids, ActionsFromProto(req.actions()), ReplySlotOf(request),
+                  now_s);
     }
     case v1::Request::kClose: {
       PoolEntry* entry;
@@ -367,6 +373,26 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
   return Status(StatusCode::kProtocol,
                 "the request has no body (hello, make, reset, step, "
                 "close or stats)");
+}
+
+Status Service::Step(const std::string& client, uint64_t pool_id,
+                     const std::vector<uint32_t>& env_ids, const ActionsView& actions,
+                     std::optional<uint32_t> reply_slot, double now_s) {
+  PoolEntry* entry;
+  ATCSIM_RETURN_IF_ERROR(FindPool(client, pool_id, &entry));
+  entry->last_used_s = now_s;
+  ATCSIM_RETURN_IF_ERROR(CheckReplySlot(reply_slot, *entry));
+  const size_t envs = env_ids.empty() ? entry->pool->num_envs() : env_ids.size();
+  std::vector<float>& decoded = actions_;  // reused: no allocation per step
+  ATCSIM_RETURN_IF_ERROR(DecodeActions(actions, envs, entry->pool->spec(), &decoded));
+  const ObsInReplySlot in_slot(&entry->result.obs, ReplySlot(reply_slot, *entry),
+                               entry->slot_bytes);
+  ATCSIM_RETURN_IF_ERROR(
+      entry->pool->Step(env_ids, decoded.data(), decoded.size(), &threads_, &entry->result));
+  env_steps_ += envs;
+  for (uint8_t a : entry->result.active) agent_steps_ += a;
+  ReplyBatch(*entry, /*reset=*/false, reply_slot);
+  return Status::Ok();
 }
 
 std::map<uint64_t, Service::PoolEntry>::iterator Service::ErasePool(

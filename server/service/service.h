@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -114,14 +115,19 @@ class Service {
   // Removes a pool and returns its envs and aircraft to the caps; returns the next entry.
   std::map<uint64_t, PoolEntry>::iterator ErasePool(std::map<uint64_t, PoolEntry>::iterator it);
   void FillStats(v1::StatsResponse* out, double now_s) const;
-  // The reply slot a request names in the pool's shared memory (CheckReplySlot passed); null
-  // for none.
-  static char* ReplySlot(const v1::Request& request, PoolEntry& entry);
+  // Steps envs `env_ids` (empty: all) of the client's pool and fills the reply, from a request
+  // read by ReadStepRequest or by protobuf alike.
+  Status Step(const std::string& client, uint64_t pool_id, const std::vector<uint32_t>& env_ids,
+              const ActionsView& actions, std::optional<uint32_t> reply_slot, double now_s);
+  // The reply slot a request names, if any.
+  static std::optional<uint32_t> ReplySlotOf(const v1::Request& request);
+  // The reply slot `slot` in the pool's shared memory (CheckReplySlot passed); null for none.
+  static char* ReplySlot(std::optional<uint32_t> slot, PoolEntry& entry);
   // Checks a request's reply slot (none, or one of the pool's) before the pool changes.
-  Status CheckReplySlot(const v1::Request& request, const PoolEntry& entry) const;
+  Status CheckReplySlot(std::optional<uint32_t> slot, const PoolEntry& entry) const;
   // Fills batch_ and lends it to response_ (the response Dispatch fills) as the reset or step
   // body; with a reply slot (CheckReplySlot passed), the packed blob goes there.
-  void ReplyBatch(PoolEntry& entry, bool reset, const v1::Request& request);
+  void ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> reply_slot);
   // Where the reply's first frame starts with the observations and their block has room for
   // the rest of it, writes the rest there and moves the block to reply_block_ (the pool
   // allocates a new one at its next call): a big reply is then not copied into a frame.
@@ -155,6 +161,7 @@ class Service {
   uint32_t reply_block_frame_ = 0;
   size_t reply_block_bytes_ = 0;
   std::vector<float> actions_;  // the step being decoded
+  StepRequestView step_;        // the step ReadStepRequest read, if it read one
 };
 
 }  // namespace atcsim

@@ -61,16 +61,19 @@ TEST_CASE("Actions tensors are checked for dtype, shape and size") {
   std::vector<float> v(12, 0.5f);
   t.set_data(v.data(), 48);
   std::vector<float> out;
-  REQUIRE(DecodeActions(t, 2, spec, &out).ok());
+  REQUIRE(DecodeActions(ActionsFromProto(t), 2, spec, &out).ok());
   CHECK(out == v);
   t.set_dtype(v1::FLOAT64);
-  CHECK_THAT(DecodeActions(t, 2, spec, &out).message(), Catch::Contains("actions.dtype=FLOAT64"));
+  CHECK_THAT(DecodeActions(ActionsFromProto(t), 2, spec, &out).message(),
+             Catch::Contains("actions.dtype=FLOAT64"));
   t.set_dtype(v1::FLOAT32);
   t.set_shape(1, 4);
-  CHECK_THAT(DecodeActions(t, 2, spec, &out).message(), Catch::Contains("actions.shape=[2,4,2]"));
+  CHECK_THAT(DecodeActions(ActionsFromProto(t), 2, spec, &out).message(),
+             Catch::Contains("actions.shape=[2,4,2]"));
   t.set_shape(1, 3);
   t.set_data(v.data(), 40);
-  CHECK_THAT(DecodeActions(t, 2, spec, &out).message(), Catch::Contains("actions.data.size=40"));
+  CHECK_THAT(DecodeActions(ActionsFromProto(t), 2, spec, &out).message(),
+             Catch::Contains("actions.data.size=40"));
 }
 
 TEST_CASE("A packed blob fits MaxPackedBlobBytes and its frame's pieces are found together") {

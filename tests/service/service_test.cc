@@ -9,6 +9,7 @@
 
 #include <catch2/catch.hpp>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <new>
@@ -59,6 +60,7 @@ namespace {
 using testing::Call;
 using testing::MakeRequest;
 using testing::NewRequest;
+using testing::ReencodeStep;
 using testing::SetActions;
 
 // Whether hello lists `capability` (a hello reply carries no frames).
@@ -469,7 +471,9 @@ TEST_CASE("Shared memory over the slot or byte caps is refused and makes no pool
   }
 }
 
-TEST_CASE("A steady stream of steps allocates only the parsed request's actions string") {
+TEST_CASE("A steady stream of steps allocates nothing") {
+  // Steps come in protobuf's own encoding, which ReadStepRequest reads in place: not even the
+  // actions are copied into a parsed message's string.
   // 16 envs x 20 aircraft: tensor_frames sends the observations in a frame, packed everything.
   const int layout = GENERATE(0, 1, 2);  // inline, tensor_frames, packed_tensors
   Service service(ServiceOptions{});
@@ -501,7 +505,7 @@ TEST_CASE("A steady stream of steps allocates only the parsed request's actions 
     // here: the server's frame message it replaces was a malloc too).
     if (k < 5 || response.step().episodes_size() > 0) continue;
     INFO("step " << k << ", layout " << layout);
-    CHECK(g_allocations <= 1);
+    CHECK(g_allocations == 0);
     ++counted;
   }
   CHECK(counted >= 20);
@@ -786,6 +790,84 @@ TEST_CASE("Mutated requests always get a reply, and those refused change nothing
   CHECK(refused > 5000);
   CHECK(accepted > 300);
   CHECK(pools_lost < 30);
+}
+
+TEST_CASE("A step protobuf parses but the step reader declines is answered as the same step") {
+  // Steps in protobuf's own encoding are read by ReadStepRequest; the same steps re-encoded
+  // (fields reversed, shape and ids unpacked) go through protobuf. Two services, one fed each,
+  // must reply byte for byte alike, refusals included.
+  const bool packed = GENERATE(false, true);
+  Service direct(ServiceOptions{}), parsed(ServiceOptions{});
+  v1::Request make = MakeRequest("SA", 5, 3);
+  make.mutable_make()->set_packed_tensors(packed);
+  // Episodes of 12 steps: autoresets and their metrics come through both paths too.
+  (*make.mutable_make()->mutable_config()->mutable_params())["max_time_s"] = 12 * 10;
+  uint64_t pool = 0;
+  for (Service* service : {&direct, &parsed}) {
+    const v1::Response made = Call(service, make);
+    REQUIRE(made.status().code() == v1::OK);
+    pool = made.make().pool_id();
+    v1::Request reset = NewRequest();
+    reset.mutable_reset()->set_pool_id(pool);
+    REQUIRE(Call(service, reset).status().code() == v1::OK);
+  }
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<float> uniform(-1.0f, 1.0f);
+  StepRequestView view;
+  int refused = 0, episodes = 0;
+  for (int k = 0; k < 400; ++k) {
+    v1::Request step = NewRequest(1000 + k);
+    step.mutable_step()->set_pool_id(pool);
+    int envs = 3;
+    if (k % 7 == 3) {  // a subset, in an order of its own
+      step.mutable_step()->add_env_ids(2);
+      step.mutable_step()->add_env_ids(0);
+      envs = 2;
+    }
+    std::vector<float> actions(static_cast<size_t>(envs) * 5 * 2);
+    for (float& a : actions) a = uniform(rng);
+    v1::Tensor* t = step.mutable_step()->mutable_actions();
+    t->set_dtype(v1::FLOAT32);
+    for (int d : {envs, 5, 2}) t->add_shape(d);
+    t->set_data(actions.data(), actions.size() * sizeof(float));
+    bool refuse = true;
+    switch (k % 23) {  // refusals of each kind the step path names
+      case 5:
+        t->set_shape(1, 4);
+        break;
+      case 9:
+        reinterpret_cast<float*>(t->mutable_data()->data())[3] = std::nanf("");
+        break;
+      case 13:
+        step.mutable_step()->set_pool_id(pool + 1);
+        break;
+      case 17:
+        step.set_reply_slot(0);
+        break;
+      case 19:
+        step.set_protocol_version(kProtocolVersion + 1);
+        break;
+      case 21:
+        step.mutable_step()->add_env_ids(7);
+        break;
+      default:
+        refuse = false;
+    }
+    const std::string canonical = step.SerializeAsString(), reencoded = ReencodeStep(step);
+    REQUIRE(ReadStepRequest(canonical.data(), canonical.size(), &view));
+    REQUIRE_FALSE(ReadStepRequest(reencoded.data(), reencoded.size(), &view));
+    const std::string a = direct.Handle("client-a", canonical.data(), canonical.size(), 0);
+    const std::string b = parsed.Handle("client-a", reencoded.data(), reencoded.size(), 0);
+    INFO("step " << k);
+    REQUIRE(a == b);
+    v1::Response reply;
+    REQUIRE(reply.ParseFromString(a));
+    CHECK((reply.status().code() != v1::OK) == refuse);
+    refused += refuse;
+    episodes += reply.step().episodes_size();
+  }
+  CHECK(refused > 90);
+  CHECK(episodes > 40);
 }
 
 TEST_CASE("Idle pools are reclaimed after the timeout") {

@@ -50,6 +50,48 @@ inline void SetActions(v1::Tensor* t, int envs, int agents, int dim, float value
   t->set_data(v.data(), v.size() * sizeof(float));
 }
 
+// Protobuf's encoding written by hand, for the encodings protobuf's serializer never writes.
+inline void PutVarint(uint64_t v, std::string* out) {
+  while (v >= 0x80) {
+    out->push_back(static_cast<char>(v | 0x80));
+    v >>= 7;
+  }
+  out->push_back(static_cast<char>(v));
+}
+inline void PutTag(uint32_t field, uint32_t wire_type, std::string* out) {
+  PutVarint(uint64_t{field} << 3 | wire_type, out);
+}
+inline void PutVarintField(uint32_t field, uint64_t v, std::string* out) {
+  PutTag(field, 0, out);
+  PutVarint(v, out);
+}
+inline void PutBytesField(uint32_t field, const std::string& bytes, std::string* out) {
+  PutTag(field, 2, out);
+  PutVarint(bytes.size(), out);
+  *out += bytes;
+}
+
+// `request`, a step, in an encoding protobuf parses but never writes: every field in reverse
+// order, the shape and env ids unpacked (one field per entry).
+inline std::string ReencodeStep(const v1::Request& request) {
+  const v1::StepRequest& step = request.step();
+  const v1::Tensor& t = step.actions();
+  std::string tensor;
+  PutBytesField(3, t.data(), &tensor);
+  for (int64_t d : t.shape()) PutVarintField(2, static_cast<uint64_t>(d), &tensor);
+  PutVarintField(1, static_cast<uint64_t>(t.dtype()), &tensor);
+  std::string body;
+  PutBytesField(3, tensor, &body);
+  for (uint32_t id : step.env_ids()) PutVarintField(2, id, &body);
+  PutVarintField(1, step.pool_id(), &body);
+  std::string out;
+  PutBytesField(13, body, &out);
+  if (request.has_reply_slot()) PutVarintField(3, request.reply_slot(), &out);
+  PutVarintField(2, request.request_id(), &out);
+  PutVarintField(1, request.protocol_version(), &out);
+  return out;
+}
+
 }  // namespace testing
 }  // namespace atcsim
 
