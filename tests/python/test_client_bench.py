@@ -205,6 +205,31 @@ def test_server_ab_prints_both_builds_and_the_comparison():
     assert re.search(r"host steal per round \(.*\): (\d+%|n/a) (\d+%|n/a)\n", out)
 
 
+def test_server_ab_round_trip_times_both_builds_against_the_echo():
+    binary = REPO / "build" / "atcsim-server"
+    out = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), str(binary),
+                          str(binary), "--round-trip", "--iterations", "500"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert ("single-env SA round trips (M=20, N=4), 500 each, tcp loopback, --threads 1, "
+            "blocks of 250 alternating:") in out
+    assert re.search(r"raw zmq echo median +\d+\.\d+ us +p99 +\d+\.\d+ us\n", out)
+    for build in ("baseline", "candidate"):
+        assert re.search(rf"{build} +median +\d+\.\d+ us +p99 +\d+\.\d+ us +ratio \d+\.\d+x / "
+                         rf"\d+\.\d+x +server's own: handle +\d+\.\d+ us \+ send +\d+\.\d+ us\n",
+                         out)
+    assert re.search(r"candidate's block median below the baseline's in [0-2] of 2 blocks; "
+                     r"host steal (\d+%|n/a)\n", out)
+
+
+def test_server_ab_refuses_too_few_round_trips():
+    binary = str(REPO / "build" / "atcsim-server")
+    run = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), binary, binary,
+                          "--round-trip", "--iterations", "499"],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert "--iterations=499: must be at least 500" in run.stderr
+
+
 def test_server_ab_names_a_missing_binary(tmp_path):
     missing = tmp_path / "no-such-server"
     run = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), str(missing),
