@@ -17,15 +17,20 @@ class TensorPlacer {
   TensorPlacer(TensorLayout layout, std::vector<TensorFrame>* frames)
       : layout_(layout), frames_(frames) {}
 
-  // `data`: a std::vector or FloatArray.
+  // `data`: a std::vector or FloatArray. `out` null: only the piece is placed (kShared).
   template <typename Array>
   void Fill(v1::DType dtype, std::initializer_list<int64_t> shape, const Array& data,
             v1::Tensor* out) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(data.data())>>;
+    const size_t bytes = data.size() * sizeof(T);
+    if (out == nullptr) {
+      assert(layout_ == TensorLayout::kShared);
+      Place(data.data(), bytes);
+      return;
+    }
     out->set_dtype(dtype);
     out->clear_shape();
     for (int64_t d : shape) out->add_shape(d);
-    const size_t bytes = data.size() * sizeof(T);
     switch (layout_) {
       case TensorLayout::kInline:
         break;
@@ -36,9 +41,7 @@ class TensorPlacer {
         return;
       case TensorLayout::kPacked:
       case TensorLayout::kShared:
-        packed_end_ = (packed_end_ + kPackedAlignment - 1) / kPackedAlignment * kPackedAlignment;
-        frames_->push_back({data.data(), bytes, 1, packed_end_});
-        packed_end_ += bytes;
+        Place(data.data(), bytes);
         // A shared-memory blob is in no frame (Tensor.frame 0); the service writes the pieces.
         if (layout_ == TensorLayout::kPacked) out->set_frame(1);
         out->set_offset(frames_->back().offset);
@@ -48,6 +51,13 @@ class TensorPlacer {
     }
     // Not set_data(ptr, size), which builds a temporary std::string: an allocation per tensor.
     out->mutable_data()->assign(reinterpret_cast<const char*>(data.data()), bytes);
+  }
+
+  // The next piece of a packed blob.
+  void Place(const void* data, size_t bytes) {
+    packed_end_ = (packed_end_ + kPackedAlignment - 1) / kPackedAlignment * kPackedAlignment;
+    frames_->push_back({data, bytes, 1, packed_end_});
+    packed_end_ += bytes;
   }
 
   // A packed blob under kTensorFrameMinBytes goes into Batch.packed instead of frame 1: a frame
@@ -168,26 +178,71 @@ void ClearBatchKeepingBuffers(v1::Batch* batch) {
   batch->clear_shared_slot();
 }
 
-void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, TensorLayout layout,
-                  std::vector<TensorFrame>* frames) {
+namespace {
+
+// BatchToProto, or with `out` null (kShared only) the blob's pieces alone: one placement, so
+// the two cannot disagree.
+void PlaceBatch(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, TensorLayout layout,
+                std::vector<TensorFrame>* frames) {
   const int64_t b = static_cast<int64_t>(in.env_ids.size()), a = spec.num_agents;
-  for (uint32_t id : in.env_ids) out->add_env_ids(id);
+  if (out) {
+    for (uint32_t id : in.env_ids) out->add_env_ids(id);
+  }
+  auto tensor = [out](v1::Tensor* (v1::Batch::*field)()) {
+    return out ? (out->*field)() : nullptr;
+  };
   // The order is the packed layout's contract (MakeRequest.packed_tensors).
   TensorPlacer place(layout, frames);
-  place.Fill(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, out->mutable_obs());
-  place.Fill(v1::FLOAT32, {b, a}, in.reward, out->mutable_reward());
-  place.Fill(v1::UINT8, {b, a}, in.terminated, out->mutable_terminated());
-  place.Fill(v1::UINT8, {b, a}, in.truncated, out->mutable_truncated());
-  place.Fill(v1::UINT8, {b, a}, in.active, out->mutable_active());
-  place.Fill(v1::UINT8, {b, a}, in.present, out->mutable_present());
-  place.Fill(v1::UINT8, {b}, in.autoreset, out->mutable_autoreset());
+  place.Fill(v1::FLOAT32, {b, a, spec.obs_dim}, in.obs, tensor(&v1::Batch::mutable_obs));
+  place.Fill(v1::FLOAT32, {b, a}, in.reward, tensor(&v1::Batch::mutable_reward));
+  place.Fill(v1::UINT8, {b, a}, in.terminated, tensor(&v1::Batch::mutable_terminated));
+  place.Fill(v1::UINT8, {b, a}, in.truncated, tensor(&v1::Batch::mutable_truncated));
+  place.Fill(v1::UINT8, {b, a}, in.active, tensor(&v1::Batch::mutable_active));
+  place.Fill(v1::UINT8, {b, a}, in.present, tensor(&v1::Batch::mutable_present));
+  place.Fill(v1::UINT8, {b}, in.autoreset, tensor(&v1::Batch::mutable_autoreset));
   if (!in.state.empty()) {
-    place.Fill(v1::FLOAT64, {b, a, 4}, in.state, out->mutable_state());
-  } else {
+    place.Fill(v1::FLOAT64, {b, a, 4}, in.state, tensor(&v1::Batch::mutable_state));
+  } else if (out) {
     out->clear_state();
   }
+  if (!out) return;
   place.Finish(out);
   for (const FinishedEpisode& e : in.episodes) MetricsToProto(e, out->add_episodes());
+}
+
+}  // namespace
+
+void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out, TensorLayout layout,
+                  std::vector<TensorFrame>* frames) {
+  PlaceBatch(in, spec, out, layout, frames);
+}
+
+void PackedBlobPieces(const BatchResult& in, const EnvSpec& spec,
+                      std::vector<TensorFrame>* pieces) {
+  PlaceBatch(in, spec, nullptr, TensorLayout::kShared, pieces);
+}
+
+void AppendEpisodes(const std::vector<FinishedEpisode>& episodes, v1::EpisodeMetrics* scratch,
+                    std::string* out) {
+  for (const FinishedEpisode& e : episodes) {
+    scratch->Clear();
+    MetricsToProto(e, scratch);
+    AppendTag(v1::Batch::kEpisodesFieldNumber, kWireLengthDelimited, out);
+    AppendVarint(scratch->ByteSizeLong(), out);
+    scratch->AppendToString(out);
+  }
+}
+
+void AppendTag(int field, int wire_type, std::string* out) {
+  AppendVarint(static_cast<uint64_t>(field) << 3 | static_cast<uint64_t>(wire_type), out);
+}
+
+void AppendVarint(uint64_t value, std::string* out) {
+  while (value >= 0x80) {
+    out->push_back(static_cast<char>(value | 0x80));
+    value >>= 7;
+  }
+  out->push_back(static_cast<char>(value));
 }
 
 ActionsView ActionsFromProto(const v1::Tensor& tensor) {

@@ -3,6 +3,7 @@
 #ifndef ATCSIM_SERVER_SERVICE_CODEC_H_
 #define ATCSIM_SERVER_SERVICE_CODEC_H_
 
+#include <string>
 #include <vector>
 
 #include "atcsim/v1/atcsim.pb.h"
@@ -73,6 +74,25 @@ void BatchToProto(const BatchResult& in, const EnvSpec& spec, v1::Batch* out,
 
 // A parsed actions tensor as ReadStepRequest gives one; it points into `tensor`.
 ActionsView ActionsFromProto(const v1::Tensor& tensor);
+
+// The pieces of the batch's packed blob, as BatchToProto places them for kShared (in frame 1,
+// at their offsets), without filling a wire batch.
+void PackedBlobPieces(const BatchResult& in, const EnvSpec& spec, std::vector<TensorFrame>* pieces);
+
+// Appends the wire form of Batch.episodes holding `episodes` (each field's tag, length and
+// message, as protobuf writes them), using `scratch` for each message.
+void AppendEpisodes(const std::vector<FinishedEpisode>& episodes, v1::EpisodeMetrics* scratch,
+                    std::string* out);
+
+// Protobuf's wire types of the fields written by hand.
+inline constexpr int kWireVarint = 0;
+inline constexpr int kWireLengthDelimited = 2;
+
+// Appends a field's tag: its number and wire type.
+void AppendTag(int field, int wire_type, std::string* out);
+
+// Appends `value` as a protobuf varint.
+void AppendVarint(uint64_t value, std::string* out);
 
 // Checks an actions tensor (FLOAT32, shape [envs, agents, action_dim], matching byte count) and
 // copies it out; the error names what was wrong.

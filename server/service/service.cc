@@ -84,6 +84,7 @@ char* Service::ReplySlot(std::optional<uint32_t> slot, PoolEntry& entry) {
 }
 
 void Service::ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> reply_slot) {
+  if (!reply_slot && entry.layout == TensorLayout::kPacked && SpliceBatch(entry, reset)) return;
   ClearBatchKeepingBuffers(&batch_);
   if (char* slot = ReplySlot(reply_slot, entry)) {
     BatchToProto(entry.result, entry.pool->spec(), &batch_, TensorLayout::kShared, &reply_frames_);
@@ -103,6 +104,62 @@ void Service::ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> r
   } else {
     response_.unsafe_arena_set_allocated_step(&batch_);
   }
+}
+
+bool Service::SpliceBatch(PoolEntry& entry, bool reset) {
+  const BatchResult& result = entry.result;
+  const EnvSpec& spec = entry.pool->spec();
+  ReplyTemplate& t = entry.reply_template;
+  if (!t.made || t.env_ids != result.env_ids) {
+    // Made by protobuf: the bytes of a kShared batch (the tensors' offsets, no frames and no
+    // blob), split around the episodes (field 8, between autoreset and state).
+    v1::Batch before;
+    std::vector<TensorFrame> pieces;
+    BatchToProto(result, spec, &before, TensorLayout::kShared, &pieces);
+    before.clear_episodes();
+    v1::Batch after;
+    if (before.has_state()) after.mutable_state()->Swap(before.mutable_state());
+    after.mutable_present()->Swap(before.mutable_present());
+    before.clear_state();
+    before.clear_present();
+    t.made = true;
+    t.env_ids = result.env_ids;
+    t.before_episodes = before.SerializeAsString();
+    t.after_episodes = after.SerializeAsString();
+    t.blob_bytes = pieces.empty() ? 0 : pieces.back().offset + pieces.back().size;
+    AppendTag(v1::Batch::kPackedFieldNumber, kWireLengthDelimited, &t.after_episodes);
+    AppendVarint(t.blob_bytes, &t.after_episodes);
+    t.spliced = t.blob_bytes > 0 && t.blob_bytes < kTensorFrameMinBytes;
+  }
+  if (!t.spliced) return false;
+  PackedBlobPieces(result, spec, &reply_frames_);
+  episodes_bytes_.clear();
+  AppendEpisodes(result.episodes, &episode_scratch_, &episodes_bytes_);
+  const size_t batch_bytes =
+      t.before_episodes.size() + episodes_bytes_.size() + t.after_episodes.size() + t.blob_bytes;
+  // The Response as protobuf writes it: request_id (omitted at 0), an OK status (a present but
+  // empty message), then the batch as the reset or step body.
+  std::string& out = serialized_;
+  out.clear();  // keeps the capacity
+  if (response_.request_id() != 0) {
+    AppendTag(v1::Response::kRequestIdFieldNumber, kWireVarint, &out);
+    AppendVarint(response_.request_id(), &out);
+  }
+  AppendTag(v1::Response::kStatusFieldNumber, kWireLengthDelimited, &out);
+  AppendVarint(0, &out);
+  AppendTag(reset ? v1::Response::kResetFieldNumber : v1::Response::kStepFieldNumber,
+            kWireLengthDelimited, &out);
+  AppendVarint(batch_bytes, &out);
+  out += t.before_episodes;
+  out += episodes_bytes_;
+  out += t.after_episodes;
+  const size_t blob_at = out.size();
+  out.resize(blob_at + t.blob_bytes);
+  WriteFramePieces(reply_frames_.data(), reply_frames_.data() + reply_frames_.size(),
+                   out.data() + blob_at);
+  reply_frames_.clear();
+  spliced_ = true;
+  return true;
 }
 
 void Service::KeepFrameInObsBlock(BatchResult* result) {
@@ -185,6 +242,7 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
   reply_frames_.clear();
   reply_block_.reset();
   DetachBatch();
+  spliced_ = false;
   // Not Clear(), which frees the status and its message string only to make them again below.
   // Every field of Response is reset here: a new one must be added.
   response_.clear_body();
@@ -202,6 +260,7 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
     status = Dispatch(client, *request, now_s, &response_);
   }
   if (!status.ok()) return ErrorResponse(request_id, status);
+  if (spliced_) return serialized_;
   StatusToProto(status, response_.mutable_status());
   response_.SerializeToString(&serialized_);
   DetachBatch();

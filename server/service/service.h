@@ -96,6 +96,17 @@ class Service {
   const ServiceOptions& options() const { return options_; }
 
  private:
+  // The wire bytes of a kPacked batch reply that do not change from one step of the same env
+  // ids to the next: the Batch's fields before its episodes (env ids and the tensors' dtypes,
+  // shapes and offsets up to autoreset) and after them up to the packed blob's bytes (state,
+  // present and the blob's tag and length).
+  struct ReplyTemplate {
+    bool made = false;
+    bool spliced = false;  // the blob is under kTensorFrameMinBytes: it travels in the message
+    std::vector<uint32_t> env_ids;
+    std::string before_episodes, after_episodes;
+    size_t blob_bytes = 0;
+  };
   struct PoolEntry {
     std::string owner;
     std::unique_ptr<Pool> pool;
@@ -105,6 +116,7 @@ class Service {
     std::unique_ptr<SharedMemory> shared;         // its reply slots, if it was made with some
     uint32_t slots = 0;
     size_t slot_bytes = 0;
+    ReplyTemplate reply_template;  // kPacked: its last batch reply's bytes (SpliceBatch)
   };
 
   Status Dispatch(const std::string& client, const v1::Request& request, double now_s,
@@ -128,6 +140,11 @@ class Service {
   // Fills batch_ and lends it to response_ (the response Dispatch fills) as the reset or step
   // body; with a reply slot (CheckReplySlot passed), the packed blob goes there.
   void ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> reply_slot);
+  // Writes a kPacked batch reply whose blob travels in the message straight into serialized_,
+  // from the pool's template and result, where protobuf would fill, walk and serialise a
+  // dozen messages: the same bytes (a test checks). False where it does not apply: a blob of
+  // kTensorFrameMinBytes or more, which goes in a frame.
+  bool SpliceBatch(PoolEntry& entry, bool reset);
   // Where the reply's first frame starts with the observations and their block has room for
   // the rest of it, writes the rest there and moves the block to reply_block_ (the pool
   // allocates a new one at its next call): a big reply is then not copied into a frame.
@@ -153,6 +170,9 @@ class Service {
   v1::Response response_;
   v1::Batch batch_;  // the body of every reset and step reply, lent to response_
   std::string serialized_;
+  bool spliced_ = false;                // serialized_ holds the reply already (SpliceBatch)
+  std::string episodes_bytes_;          // SpliceBatch's scratch: the reply's episodes
+  v1::EpisodeMetrics episode_scratch_;  // and each of them
   std::vector<TensorFrame> reply_frames_;
   struct FreeBlock {
     void operator()(void* block) const { FreeFloatBlock(block); }

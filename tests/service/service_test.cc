@@ -7,6 +7,7 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
@@ -292,6 +293,87 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
     CHECK(end == blob.size());
   }
   CHECK(Advertises(&service, "packed_tensors"));
+}
+
+TEST_CASE("A packed batch reply in the message is the bytes protobuf writes for it") {
+  // Such replies are written from a template, not by protobuf (Service::SpliceBatch). Through
+  // resets, steps of the whole pool and of subsets (a new template each time the ids change),
+  // autoresets and episode metrics, with and without state, each must parse to what the inline
+  // twin pool replies and serialise back to the same bytes.
+  const bool with_state = GENERATE(false, true);
+  Service service(ServiceOptions{});
+  std::vector<uint64_t> pools;
+  for (const bool packed : {true, false}) {
+    v1::Request make = MakeRequest("SA", 4, 3);
+    make.mutable_make()->set_packed_tensors(packed);
+    make.mutable_make()->set_with_state(with_state);
+    (*make.mutable_make()->mutable_config()->mutable_params())["max_time_s"] = 8 * 10;
+    const v1::Response made = Call(&service, make);
+    REQUIRE(made.status().code() == v1::OK);
+    pools.push_back(made.make().pool_id());
+  }
+  const std::vector<std::vector<uint32_t>> subsets = {{}, {}, {2, 0}, {1}, {}, {0, 1, 2}};
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<float> uniform(-1.0f, 1.0f);
+  int episodes = 0;
+  for (int k = 0; k < 200; ++k) {
+    const std::vector<uint32_t>& ids = subsets[(k / 3) % subsets.size()];
+    const uint64_t request_id = k % 5 == 0 ? 0 : k % 5 == 1 ? UINT64_MAX : 100 + k;
+    const bool reset = k % 37 == 0;
+    std::vector<float> actions((ids.empty() ? 3 : ids.size()) * 4 * 2);
+    for (float& a : actions) a = uniform(rng);
+    std::vector<v1::Response> replies;
+    for (const uint64_t pool : pools) {
+      v1::Request r = NewRequest(request_id);
+      if (reset) {
+        r.mutable_reset()->set_pool_id(pool);
+        for (uint32_t id : ids) r.mutable_reset()->add_env_ids(id);
+      } else {
+        r.mutable_step()->set_pool_id(pool);
+        for (uint32_t id : ids) r.mutable_step()->add_env_ids(id);
+        v1::Tensor* t = r.mutable_step()->mutable_actions();
+        t->set_dtype(v1::FLOAT32);
+        for (size_t d : {actions.size() / 8, size_t{4}, size_t{2}}) t->add_shape(d);
+        t->set_data(actions.data(), actions.size() * sizeof(float));
+      }
+      const std::string bytes = r.SerializeAsString();
+      const std::string reply = service.Handle("client-a", bytes.data(), bytes.size(), 0);
+      CHECK(service.reply_frames().empty());
+      replies.emplace_back();
+      REQUIRE(replies.back().ParseFromString(reply));
+      INFO("request " << k << (pool == pools[0] ? ", packed" : ", inline"));
+      REQUIRE(replies.back().status().code() == v1::OK);
+      CHECK(replies.back().SerializeAsString() == reply);
+    }
+    const v1::Batch& g = reset ? replies[0].reset() : replies[0].step();
+    const v1::Batch& w = reset ? replies[1].reset() : replies[1].step();
+    INFO("request " << k);
+    CHECK(replies[0].request_id() == request_id);
+    CHECK(g.env_ids().size() == w.env_ids().size());
+    CHECK(std::equal(g.env_ids().begin(), g.env_ids().end(), w.env_ids().begin()));
+    REQUIRE(g.episodes_size() == w.episodes_size());
+    for (int e = 0; e < g.episodes_size(); ++e) {
+      CHECK(g.episodes(e).SerializeAsString() == w.episodes(e).SerializeAsString());
+    }
+    episodes += g.episodes_size();
+    CHECK(g.has_state() == with_state);
+    for (const auto& [t, inline_t] : std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>>{
+             {&g.obs(), &w.obs()},
+             {&g.reward(), &w.reward()},
+             {&g.terminated(), &w.terminated()},
+             {&g.truncated(), &w.truncated()},
+             {&g.active(), &w.active()},
+             {&g.present(), &w.present()},
+             {&g.autoreset(), &w.autoreset()},
+             {&g.state(), &w.state()}}) {
+      CHECK(t->frame() == 0);
+      CHECK(t->dtype() == inline_t->dtype());
+      CHECK(t->shape_size() == inline_t->shape_size());
+      REQUIRE(t->offset() + inline_t->data().size() <= g.packed().size());
+      CHECK(g.packed().compare(t->offset(), inline_t->data().size(), inline_t->data()) == 0);
+    }
+  }
+  CHECK(episodes > 20);
 }
 
 // The packed blob of the last reply of a packed_tensors pool: its packed field, or the frame
