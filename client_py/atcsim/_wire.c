@@ -50,6 +50,11 @@ typedef struct {
   PyObject_HEAD Py_ssize_t size;
   int num_fields;
   Field fields[kMaxFields];
+  /* With batch=: the class each reply becomes, the attribute of each array and then of the
+     episodes (a tuple of num_fields + 1 names), and (name, value) pairs every one gets. */
+  PyTypeObject* batch_type;
+  PyObject* batch_names;
+  PyObject* batch_constants;
 } PackedReply;
 
 /* Reads a base-128 varint at *p (below end); 0 where it is truncated or over 10 bytes. */
@@ -291,14 +296,83 @@ static int64_t StatusCode(const uint8_t* p, const uint8_t* end) {
 
 static void PackedReply_dealloc(PackedReply* self) {
   for (int i = 0; i < self->num_fields; ++i) Py_XDECREF(self->fields[i].dtype);
+  Py_XDECREF(self->batch_type);
+  Py_XDECREF(self->batch_names);
+  Py_XDECREF(self->batch_constants);
   Py_TYPE(self)->tp_free((PyObject*)self);
 }
 
+/* Checks and keeps batch=(cls, names, constants); 0 with an exception where it is not one. */
+static int SetBatch(PackedReply* self, PyObject* batch) {
+  Py_CLEAR(self->batch_type);
+  Py_CLEAR(self->batch_names);
+  Py_CLEAR(self->batch_constants);
+  if (batch == NULL || batch == Py_None) return 1;
+  PyObject *cls, *names, *constants;
+  if (!PyArg_ParseTuple(batch, "O!O!O!:batch", &PyType_Type, &cls, &PyTuple_Type, &names,
+                        &PyTuple_Type, &constants)) {
+    return 0;
+  }
+  /* Made as pickle makes an instance: the class's own object.__new__, then each attribute. A
+     class with a __new__ of its own would be bypassed, so it is refused. */
+  if (((PyTypeObject*)cls)->tp_new != PyBaseObject_Type.tp_new) {
+    PyErr_SetString(PyExc_ValueError, "batch: the class must not define __new__");
+    return 0;
+  }
+  if (PyTuple_GET_SIZE(names) != self->num_fields + 1) {
+    PyErr_Format(PyExc_ValueError, "batch: %d names (one per field, then the episodes), not %zd",
+                 self->num_fields + 1, PyTuple_GET_SIZE(names));
+    return 0;
+  }
+  for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(names); ++i) {
+    if (!PyUnicode_Check(PyTuple_GET_ITEM(names, i))) {
+      PyErr_SetString(PyExc_TypeError, "batch: the names must be strings");
+      return 0;
+    }
+  }
+  for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(constants); ++i) {
+    PyObject* pair = PyTuple_GET_ITEM(constants, i);
+    if (!PyTuple_Check(pair) || PyTuple_GET_SIZE(pair) != 2 ||
+        !PyUnicode_Check(PyTuple_GET_ITEM(pair, 0))) {
+      PyErr_SetString(PyExc_TypeError, "batch: the constants must be (name, value) pairs");
+      return 0;
+    }
+  }
+  Py_INCREF(cls);
+  Py_INCREF(names);
+  Py_INCREF(constants);
+  self->batch_type = (PyTypeObject*)cls;
+  self->batch_names = names;
+  self->batch_constants = constants;
+  return 1;
+}
+
+/* The batch= instance holding `values` (the arrays, then the episodes; a new reference each,
+   consumed here) and the constants; NULL with an exception on failure. */
+static PyObject* MakeBatch(PackedReply* self, PyObject* values) {
+  PyObject* batch = self->batch_type->tp_alloc(self->batch_type, 0);
+  for (Py_ssize_t i = 0; batch != NULL && i < PyTuple_GET_SIZE(self->batch_names); ++i) {
+    if (PyObject_SetAttr(batch, PyTuple_GET_ITEM(self->batch_names, i),
+                         PyTuple_GET_ITEM(values, i)) < 0) {
+      Py_CLEAR(batch);
+    }
+  }
+  for (Py_ssize_t i = 0; batch != NULL && i < PyTuple_GET_SIZE(self->batch_constants); ++i) {
+    PyObject* pair = PyTuple_GET_ITEM(self->batch_constants, i);
+    if (PyObject_SetAttr(batch, PyTuple_GET_ITEM(pair, 0), PyTuple_GET_ITEM(pair, 1)) < 0) {
+      Py_CLEAR(batch);
+    }
+  }
+  Py_DECREF(values);
+  return batch;
+}
+
 static int PackedReply_init(PackedReply* self, PyObject* args, PyObject* kwargs) {
-  static char* keywords[] = {"size", "fields", NULL};
+  static char* keywords[] = {"size", "fields", "batch", NULL};
   Py_ssize_t size;
-  PyObject* fields;
-  if (!PyArg_ParseTupleAndKeywords(args, kwargs, "nO:PackedReply", keywords, &size, &fields)) {
+  PyObject *fields, *batch = NULL;
+  if (!PyArg_ParseTupleAndKeywords(args, kwargs, "nO|$O:PackedReply", keywords, &size, &fields,
+                                   &batch)) {
     return -1;
   }
   PyObject* sequence = PySequence_Fast(fields, "fields: a sequence of (offset, dtype, shape)");
@@ -348,11 +422,11 @@ static int PackedReply_init(PackedReply* self, PyObject* args, PyObject* kwargs)
     }
   }
   Py_DECREF(sequence);
-  return 0;
+  return SetBatch(self, batch) ? 0 : -1;
 }
 
-/* The arrays and the episodes of a reply that PackedReply takes whole, as a tuple; None
-   otherwise. */
+/* The arrays and the episodes of a reply that PackedReply takes whole, as a tuple (or as the
+   batch= class); None otherwise. */
 static PyObject* PackedReply_call(PackedReply* self, PyObject* args, PyObject* kwargs) {
   PyObject* message;
   unsigned long long request_id;
@@ -436,7 +510,7 @@ static PyObject* PackedReply_call(PackedReply* self, PyObject* args, PyObject* k
     PyTuple_SET_ITEM(out, i, array);
   }
   Py_DECREF(owner);
-  return out;
+  return self->batch_type == NULL ? out : MakeBatch(self, out);
 }
 
 static PyTypeObject PackedReplyType = {
@@ -447,7 +521,10 @@ static PyTypeObject PackedReplyType = {
         "(any buffer) and the request id it must answer, it returns the arrays, read-only views "
         "of one copy of the blob, followed by the list of the episode metrics dicts; or None for "
         "a reply it leaves to protobuf: another request's, an error, one with a shared-memory "
-        "slot, a blob of another size, or bytes it cannot read."),
+        "slot, a blob of another size, or bytes it cannot read. With batch=(cls, names, "
+        "constants) it returns an instance of cls instead, made as pickle makes one (its "
+        "object.__new__, then each attribute): names[i] set to the i-th array and the last "
+        "name to the episodes, and each (name, value) of constants set as well."),
     .tp_basicsize = sizeof(PackedReply),
     .tp_flags = Py_TPFLAGS_DEFAULT,
     .tp_new = PyType_GenericNew,
@@ -456,14 +533,47 @@ static PyTypeObject PackedReplyType = {
     .tp_call = (ternaryfunc)PackedReply_call,
 };
 
-/* splice(head, request_id, body, data): head + varint(request_id) + body + data as one bytes
-   object, which is StepEncoder.encode without its reply slot: a step request spliced in one call
-   from any buffers, such as the actions array itself (C-contiguous). */
+/* Whether `object` is an ndarray (not a subclass) of native float32, C-contiguous, of `shape`
+   (a tuple of ints). */
+static int IsActionsArray(PyObject* object, PyObject* shape) {
+  if (!PyArray_CheckExact(object) || !PyTuple_Check(shape)) return 0;
+  PyArrayObject* array = (PyArrayObject*)object;
+  const PyArray_Descr* dtype = PyArray_DESCR(array);
+  if (dtype->type_num != NPY_FLOAT32 || !PyArray_ISNBO(dtype->byteorder) ||
+      !PyArray_IS_C_CONTIGUOUS(array) || PyArray_NDIM(array) != PyTuple_GET_SIZE(shape)) {
+    return 0;
+  }
+  for (int d = 0; d < PyArray_NDIM(array); ++d) {
+    PyObject* dim = PyTuple_GET_ITEM(shape, d);
+    if (!PyLong_Check(dim) || PyLong_AsSsize_t(dim) != PyArray_DIM(array, d)) {
+      PyErr_Clear(); /* a dim too large to compare is no match */
+      return 0;
+    }
+  }
+  return 1;
+}
+
+/* splice(head, request_id, body, data, shape=None): head + varint(request_id) + body + data as
+   one bytes object, which is StepEncoder.encode without its reply slot: a step request spliced
+   in one call from any buffers, such as the actions array itself (C-contiguous). With `shape`,
+   `data` must be the actions as the pool takes them on its fast path (IsActionsArray); for
+   anything else it returns None, and the caller takes its general path. */
 static PyObject* Splice(PyObject* module, PyObject* args) {
   (void)module;
   Py_buffer head, body, data;
-  PyObject* id_object;
-  if (!PyArg_ParseTuple(args, "y*O!y*y*:splice", &head, &PyLong_Type, &id_object, &body, &data)) {
+  PyObject *id_object, *data_object, *shape = Py_None;
+  if (!PyArg_ParseTuple(args, "y*O!y*O|O:splice", &head, &PyLong_Type, &id_object, &body,
+                        &data_object, &shape)) {
+    return NULL;
+  }
+  if (shape != Py_None && !IsActionsArray(data_object, shape)) {
+    PyBuffer_Release(&head);
+    PyBuffer_Release(&body);
+    Py_RETURN_NONE;
+  }
+  if (PyObject_GetBuffer(data_object, &data, PyBUF_C_CONTIGUOUS) < 0) {
+    PyBuffer_Release(&head);
+    PyBuffer_Release(&body);
     return NULL;
   }
   unsigned long long request_id = PyLong_AsUnsignedLongLong(id_object); /* no wrapping */
@@ -497,8 +607,9 @@ static PyObject* Splice(PyObject* module, PyObject* args) {
 
 static PyMethodDef kMethods[] = {
     {"splice", Splice, METH_VARARGS,
-     PyDoc_STR("splice(head, request_id, body, data) -> head + varint(request_id) + body + data "
-               "(C-contiguous buffers)")},
+     PyDoc_STR("splice(head, request_id, body, data, shape=None) -> head + varint(request_id) + "
+               "body + data (C-contiguous buffers); with shape, None unless data is a native "
+               "float32, C-contiguous numpy.ndarray of that shape")},
     {NULL, NULL, 0, NULL},
 };
 

@@ -240,15 +240,19 @@ class Connection:
         self._pending[arrived[0].request_id] = arrived
         return None
 
-    def round_trip_packed(self, encoder: "StepEncoder", data, decoder):
-        """Sends the request ``encoder`` makes of ``data`` (the actions: any C-contiguous buffer
-        of them) and waits for its reply as ``recv_packed`` does; returns ``(request_id, arrays
-        or None)``. A single env's step in one call, needing atcsim._wire: each Python call on
-        the way costs a round trip about a microsecond, since the thread runs with cold caches
-        after the wait (bench/round_trip_split.py). So the receive after the send is
-        ``recv_packed``'s written out rather than called; a change to one is owed to the other."""
+    def round_trip_packed(self, encoder: "StepEncoder", actions, decoder):
+        """Sends the request ``encoder`` makes of ``actions`` and waits for its reply as
+        ``recv_packed`` does; returns ``(request_id, what the decoder made of the reply or
+        None)``, or None, sending nothing, where ``actions`` is not a float32, C-contiguous
+        ndarray of the encoder's shape (checked in C). A single env's step in one call, needing
+        atcsim._wire: each Python call or attribute on the way costs a round trip about a
+        microsecond, since the thread runs with cold caches after the wait
+        (bench/round_trip_split.py). So the receive after the send is ``recv_packed``'s written
+        out rather than called; a change to one is owed to the other."""
         request_id = next(self._ids)
-        payload = _splice(encoder._version, request_id, encoder._body, data)
+        payload = _splice(encoder._version, request_id, encoder._body, actions, encoder.shape)
+        if payload is None:
+            return None
         socket = self._socket
         socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
         self._outstanding.add(request_id)

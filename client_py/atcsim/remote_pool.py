@@ -361,12 +361,17 @@ class RemotePool:
         self._subset_encoders: Dict[tuple, tuple] = {}  # see _encoder_for
         # The compiled decoder of a whole-pool step's reply where ``step`` may take it in one
         # round trip (Connection.round_trip_packed): the reply comes on the socket, not in a
-        # slot, and the encoder can splice.
+        # slot, and the encoder can splice. It makes the Batch itself (a Python call fewer).
         self._whole_step_decoder = None
-        if (self._packed_replies is not None and self._step_encoder.usable and
-                (self.shared_slots is None or
-                 self._packed_layout(num_envs).size < SHARED_MEMORY_MIN_BYTES)):
-            self._whole_step_decoder = self._packed_reply(num_envs)  # None for a framed blob
+        layout = self._packed_layout(num_envs) if self._packed_replies is not None else None
+        if (layout is not None and self._step_encoder.usable and
+                layout.size < TENSOR_FRAME_MIN_BYTES and  # else a frame: it would decline
+                (self.shared_slots is None or layout.size < SHARED_MEMORY_MIN_BYTES)):
+            constants = (("env_ids", self._all_ids),) + (() if self.with_state else
+                                                         (("state", None),))
+            self._whole_step_decoder = _wire.PackedReply(
+                layout.size, layout.fields,
+                batch=(Batch, layout.NAMES[:len(layout.fields)] + ("episodes",), constants))
 
     def _map_slots(self, made: "pb.MakeResponse", required: bool) -> Optional[SharedSlots]:
         """Maps the slots the server made; None where it made none or they cannot be mapped
@@ -555,20 +560,18 @@ class RemotePool:
     def step(self, actions: np.ndarray, env_ids: Optional[Sequence[int]] = None) -> Batch:
         """Steps envs and waits."""
         decoder = self._whole_step_decoder
-        # `is _F32`: numpy's float32 dtype is one object, and an identity test costs least; an
-        # equal dtype that is not it takes the general path.
-        if (decoder is not None and env_ids is None and type(actions) is np.ndarray and
-                actions.dtype is _F32 and actions.shape == self._step_encoder.shape and
-                actions.flags.c_contiguous):
-            # The common case in as few calls as it takes; what the decoder declines (an error,
-            # another request's reply) is waited for and decoded as any reply is.
-            request_id, arrays = self.connection.round_trip_packed(self._step_encoder, actions,
-                                                                   decoder)
-            if arrays is not None:
-                return Batch(self._all_ids, *arrays[:7], arrays[-1],
-                             arrays[7] if self.with_state else None)
-            self._ids_in_flight[request_id] = self._all_ids
-            return self.wait(request_id)
+        if decoder is not None and env_ids is None:
+            # The common case in as few calls as it takes. Actions that are not a float32,
+            # C-contiguous ndarray of the pool's shape are not sent (None), and take the general
+            # path; what the decoder declines (an error, another request's reply) is waited for
+            # and decoded as any reply is.
+            sent = self.connection.round_trip_packed(self._step_encoder, actions, decoder)
+            if sent is not None:
+                request_id, batch = sent
+                if batch is not None:
+                    return batch
+                self._ids_in_flight[request_id] = self._all_ids
+                return self.wait(request_id)
         return self.wait(self.step_async(actions, env_ids))
 
     def close(self, timeout_s: float = 5.0) -> None:

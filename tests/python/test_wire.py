@@ -215,10 +215,11 @@ def test_pools_take_the_compiled_path_and_see_what_protobuf_sees(server, monkeyp
         taken.append(arrays is not None)
         return arrays
 
-    def counting_round_trip(*args):  # whole-pool steps
-        request_id, arrays = round_trip(*args)
-        taken.append(arrays is not None)
-        return request_id, arrays
+    def counting_round_trip(*args):  # whole-pool steps (None: actions it does not send)
+        sent = round_trip(*args)
+        if sent is not None:
+            taken.append(sent[1] is not None)
+        return sent
 
     connection.recv_packed, connection.round_trip_packed = counting_wait, counting_round_trip
     compiled.reset()
@@ -303,6 +304,84 @@ def test_splice_writes_what_the_step_encoder_writes():
         _wire.splice(encoder._version, 1, encoder._body, actions[:, ::2])
     with pytest.raises(OverflowError):
         _wire.splice(encoder._version, -1, encoder._body, actions)
+
+
+def test_splice_with_a_shape_takes_only_the_actions_the_fast_path_sends():
+    from atcsim.connection import StepEncoder
+
+    class Subclass(np.ndarray):
+        pass
+
+    encoder = StepEncoder(7, (2, 3, 2))
+    actions = np.arange(12, dtype=np.float32).reshape(2, 3, 2)
+    assert (_wire.splice(encoder._version, 5, encoder._body, actions, encoder.shape) ==
+            encoder.encode(5, actions.tobytes()))
+    for other in (actions.astype(np.float64), actions.astype(">f4"), actions.reshape(3, 2, 2),
+                  actions.reshape(2, 6), np.zeros((2, 3, 4), np.float32)[:, :, ::2],
+                  actions.view(Subclass), actions.tolist(), actions.tobytes()):
+        assert _wire.splice(encoder._version, 5, encoder._body, other, encoder.shape) is None
+    huge = (2, 3, 1 << 70)  # a dim past any array's is no match, not an error
+    assert _wire.splice(encoder._version, 5, encoder._body, actions, huge) is None
+
+
+@pytest.mark.parametrize("with_state", [False, True])
+def test_the_whole_pool_decoder_makes_the_batch_the_tuple_makes(server, with_state):
+    """The whole-pool step's decoder builds the Batch itself (batch=): the same fields as the
+    Batch made from the tuple decoder of the same reply, through episode ends."""
+    import dataclasses
+
+    conn = Connection(server.endpoint, timeout_s=30)
+    pool = RemotePool(conn, {"env": "PA", "num_aircraft": 3, "max_time_s": 600}, 2, base_seed=5,
+                      with_state=with_state, shared_memory=False)
+    assert not hasattr(remote_pool.Batch, "__post_init__")  # what batch= would skip
+    rng = np.random.default_rng(1)
+    requests = [pool.reset_async()] + [
+        pool.step_async(rng.uniform(-1, 1, (2, 3, 1)).astype(np.float32)) for _ in range(300)]
+    episodes = 0
+    for request_id, ids, frame in raw_replies(pool, conn, requests):
+        got = pool._whole_step_decoder(frame, request_id)
+        arrays = pool._packed_reply(2)(frame, request_id)
+        want = remote_pool.Batch(ids, *arrays[:7], arrays[-1],
+                                 arrays[7] if with_state else None)
+        assert type(got) is remote_pool.Batch
+        for field in dataclasses.fields(remote_pool.Batch):
+            a, b = getattr(got, field.name), getattr(want, field.name)
+            if isinstance(b, np.ndarray):
+                assert a.dtype == b.dtype and a.shape == b.shape, field.name
+                assert a.tobytes() == b.tobytes(), field.name
+            else:
+                assert a == b, field.name
+        assert got.env_ids is pool._all_ids
+        episodes += len(got.episodes)
+    assert episodes > 0
+    pool.close()
+    conn.close()
+
+
+def test_bad_batch_arguments_are_refused_by_name():
+    fields = [(0, np.float32, (2,))]
+
+    class WithNew:
+        def __new__(cls):
+            return super().__new__(cls)
+
+    class Plain:
+        pass
+
+    with pytest.raises(ValueError, match="must not define __new__"):
+        remote_pool._wire.PackedReply(8, fields, batch=(WithNew, ("a", "b"), ()))
+    with pytest.raises(ValueError, match="2 names"):
+        remote_pool._wire.PackedReply(8, fields, batch=(Plain, ("a",), ()))
+    with pytest.raises(TypeError, match="names must be strings"):
+        remote_pool._wire.PackedReply(8, fields, batch=(Plain, ("a", 1), ()))
+    with pytest.raises(TypeError, match="constants must be"):
+        remote_pool._wire.PackedReply(8, fields, batch=(Plain, ("a", "b"), (("c",),)))
+    with pytest.raises(TypeError):
+        remote_pool._wire.PackedReply(8, fields, batch=(len, ("a", "b"), ()))
+    with pytest.raises(TypeError):  # keyword only
+        remote_pool._wire.PackedReply(8, fields, (Plain, ("a", "b"), ()))
+    made = remote_pool._wire.PackedReply(8, fields, batch=(Plain, ("a", "b"), (("c", 3),)))
+    assert made is not None
 
 
 def test_strided_and_other_actions_take_the_general_path(server):
