@@ -10,8 +10,10 @@
    Everything else, such as an error, another request's reply, a blob in a frame or a
    shared-memory slot, or bytes it cannot read, it declines (returns None) without consuming
    anything, and the caller decodes the reply with protobuf as before. So this module decides
-   nothing the pure-Python path does not, and the client works without it. splice writes the step
-   request the same way, in one call from the actions array. */
+   nothing the pure-Python path does not, and the client works without it. A PackedReply made
+   with batch= returns the Batch itself, the whole-pool step's Python call fewer. splice writes
+   the step request the same way, in one call from the actions array, which with shape= it also
+   checks. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
