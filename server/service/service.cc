@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <limits>
+#include <utility>
 
 #include "server/service/codec.h"
 
@@ -109,8 +110,19 @@ void Service::ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> r
 bool Service::SpliceBatch(PoolEntry& entry, bool reset) {
   const BatchResult& result = entry.result;
   const EnvSpec& spec = entry.pool->spec();
-  ReplyTemplate& t = entry.reply_template;
-  if (!t.made || t.env_ids != result.env_ids) {
+  PackedBlobPieces(result, spec, &reply_frames_);
+  const size_t blob_bytes =
+      reply_frames_.empty() ? 0 : reply_frames_.back().offset + reply_frames_.back().size;
+  if (blob_bytes == 0 || blob_bytes >= kTensorFrameMinBytes) {  // a frame's: protobuf's path
+    reply_frames_.clear();
+    return false;
+  }
+  ReplyTemplate* templates = entry.reply_templates;
+  if (templates[0].env_ids != result.env_ids) {
+    std::swap(templates[0], templates[1]);
+  }
+  ReplyTemplate& t = templates[0];
+  if (t.env_ids != result.env_ids) {
     // Made by protobuf: the bytes of a kShared batch (the tensors' offsets, no frames and no
     // blob), split around the episodes (field 8, between autoreset and state).
     v1::Batch before;
@@ -122,21 +134,16 @@ bool Service::SpliceBatch(PoolEntry& entry, bool reset) {
     after.mutable_present()->Swap(before.mutable_present());
     before.clear_state();
     before.clear_present();
-    t.made = true;
     t.env_ids = result.env_ids;
     t.before_episodes = before.SerializeAsString();
     t.after_episodes = after.SerializeAsString();
-    t.blob_bytes = pieces.empty() ? 0 : pieces.back().offset + pieces.back().size;
     AppendTag(v1::Batch::kPackedFieldNumber, kWireLengthDelimited, &t.after_episodes);
-    AppendVarint(t.blob_bytes, &t.after_episodes);
-    t.spliced = t.blob_bytes > 0 && t.blob_bytes < kTensorFrameMinBytes;
+    AppendVarint(blob_bytes, &t.after_episodes);
   }
-  if (!t.spliced) return false;
-  PackedBlobPieces(result, spec, &reply_frames_);
   episodes_bytes_.clear();
   AppendEpisodes(result.episodes, &episode_scratch_, &episodes_bytes_);
   const size_t batch_bytes =
-      t.before_episodes.size() + episodes_bytes_.size() + t.after_episodes.size() + t.blob_bytes;
+      t.before_episodes.size() + episodes_bytes_.size() + t.after_episodes.size() + blob_bytes;
   // The Response as protobuf writes it: request_id (omitted at 0), an OK status (a present but
   // empty message), then the batch as the reset or step body.
   std::string& out = serialized_;
@@ -154,7 +161,7 @@ bool Service::SpliceBatch(PoolEntry& entry, bool reset) {
   out += episodes_bytes_;
   out += t.after_episodes;
   const size_t blob_at = out.size();
-  out.resize(blob_at + t.blob_bytes);
+  out.resize(blob_at + blob_bytes);
   WriteFramePieces(reply_frames_.data(), reply_frames_.data() + reply_frames_.size(),
                    out.data() + blob_at);
   reply_frames_.clear();

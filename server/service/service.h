@@ -101,11 +101,8 @@ class Service {
   // shapes and offsets up to autoreset) and after them up to the packed blob's bytes (state,
   // present and the blob's tag and length).
   struct ReplyTemplate {
-    bool made = false;
-    bool spliced = false;  // the blob is under kTensorFrameMinBytes: it travels in the message
-    std::vector<uint32_t> env_ids;
+    std::vector<uint32_t> env_ids;  // empty: not made yet
     std::string before_episodes, after_episodes;
-    size_t blob_bytes = 0;
   };
   struct PoolEntry {
     std::string owner;
@@ -116,7 +113,9 @@ class Service {
     std::unique_ptr<SharedMemory> shared;         // its reply slots, if it was made with some
     uint32_t slots = 0;
     size_t slot_bytes = 0;
-    ReplyTemplate reply_template;  // kPacked: its last batch reply's bytes (SpliceBatch)
+    // kPacked: the templates of its last two sets of env ids, the latest first (SpliceBatch).
+    // Two, for a learner that steps two halves of its envs in turn.
+    ReplyTemplate reply_templates[2];
   };
 
   Status Dispatch(const std::string& client, const v1::Request& request, double now_s,

@@ -297,7 +297,7 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
 
 TEST_CASE("A packed batch reply in the message is the bytes protobuf writes for it") {
   // Such replies are written from a template, not by protobuf (Service::SpliceBatch). Through
-  // resets, steps of the whole pool and of subsets (a new template each time the ids change),
+  // resets, steps of the whole pool and of subsets (a template for each set of ids),
   // autoresets and episode metrics, with and without state, each must parse to what the inline
   // twin pool replies and serialise back to the same bytes.
   const bool with_state = GENERATE(false, true);
@@ -312,12 +312,17 @@ TEST_CASE("A packed batch reply in the message is the bytes protobuf writes for 
     REQUIRE(made.status().code() == v1::OK);
     pools.push_back(made.make().pool_id());
   }
+  // Runs of one set of ids, then two halves in turn (the two templates a pool keeps), then
+  // three sets in turn (each evicting the oldest).
   const std::vector<std::vector<uint32_t>> subsets = {{}, {}, {2, 0}, {1}, {}, {0, 1, 2}};
+  const std::vector<std::vector<uint32_t>> halves = {{0}, {2, 1}};
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<float> uniform(-1.0f, 1.0f);
   int episodes = 0;
   for (int k = 0; k < 200; ++k) {
-    const std::vector<uint32_t>& ids = subsets[(k / 3) % subsets.size()];
+    const std::vector<uint32_t>& ids = k < 100   ? subsets[(k / 3) % subsets.size()]
+                                       : k < 150 ? halves[k % 2]
+                                                 : subsets[k % 3 + 2];
     const uint64_t request_id = k % 5 == 0 ? 0 : k % 5 == 1 ? UINT64_MAX : 100 + k;
     const bool reset = k % 37 == 0;
     std::vector<float> actions((ids.empty() ? 3 : ids.size()) * 4 * 2);
