@@ -208,6 +208,19 @@ TEST_CASE("Stats say how long requests took to handle and replies to send") {
   CHECK(third.handle_s() > second.handle_s());  // the stats request before it counts too
 }
 
+// Each tensor of batch `a` beside the same tensor of batch `b`, in the packed layout's order.
+std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>> TensorPairs(const v1::Batch& a,
+                                                                         const v1::Batch& b) {
+  return {{&a.obs(), &b.obs()},
+          {&a.reward(), &b.reward()},
+          {&a.terminated(), &b.terminated()},
+          {&a.truncated(), &b.truncated()},
+          {&a.active(), &b.active()},
+          {&a.present(), &b.present()},
+          {&a.autoreset(), &b.autoreset()},
+          {&a.state(), &b.state()}};
+}
+
 TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte the inline ones") {
   // 3 envs x 7 aircraft: a blob of a few KB, inside the message. 16 envs x 20 aircraft: over
   // 32 KiB, in a frame of its own.
@@ -267,17 +280,8 @@ TEST_CASE("A packed_tensors pool sends every tensor in one blob, byte for byte t
     } else {
       CHECK(block == nullptr);
     }
-    const std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>> tensors = {
-        {&g.obs(), &w.obs()},
-        {&g.reward(), &w.reward()},
-        {&g.terminated(), &w.terminated()},
-        {&g.truncated(), &w.truncated()},
-        {&g.active(), &w.active()},
-        {&g.present(), &w.present()},
-        {&g.autoreset(), &w.autoreset()},
-        {&g.state(), &w.state()}};
     size_t end = 0;
-    for (const auto& [t, inline_t] : tensors) {
+    for (const auto& [t, inline_t] : TensorPairs(g, w)) {
       const std::string& bytes = inline_t->data();
       CHECK(t->frame() == frame);
       CHECK(t->data().empty());
@@ -362,15 +366,7 @@ TEST_CASE("A packed batch reply in the message is the bytes protobuf writes for 
     }
     episodes += g.episodes_size();
     CHECK(g.has_state() == with_state);
-    for (const auto& [t, inline_t] : std::vector<std::pair<const v1::Tensor*, const v1::Tensor*>>{
-             {&g.obs(), &w.obs()},
-             {&g.reward(), &w.reward()},
-             {&g.terminated(), &w.terminated()},
-             {&g.truncated(), &w.truncated()},
-             {&g.active(), &w.active()},
-             {&g.present(), &w.present()},
-             {&g.autoreset(), &w.autoreset()},
-             {&g.state(), &w.state()}}) {
+    for (const auto& [t, inline_t] : TensorPairs(g, w)) {
       CHECK(t->frame() == 0);
       CHECK(t->dtype() == inline_t->dtype());
       CHECK(t->shape_size() == inline_t->shape_size());
