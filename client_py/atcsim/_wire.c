@@ -349,8 +349,8 @@ static int SetBatch(PackedReply* self, PyObject* batch) {
   return 1;
 }
 
-/* The batch= instance holding `values` (the arrays, then the episodes; a new reference each,
-   consumed here) and the constants; NULL with an exception on failure. */
+/* The batch= instance holding the items of `values` (the arrays, then the episodes; the tuple
+   is a new reference, consumed here) and the constants; NULL with an exception on failure. */
 static PyObject* MakeBatch(PackedReply* self, PyObject* values) {
   PyObject* batch = self->batch_type->tp_alloc(self->batch_type, 0);
   for (Py_ssize_t i = 0; batch != NULL && i < PyTuple_GET_SIZE(self->batch_names); ++i) {

@@ -137,7 +137,8 @@ class Service {
   // Checks a request's reply slot (none, or one of the pool's) before the pool changes.
   Status CheckReplySlot(std::optional<uint32_t> slot, const PoolEntry& entry) const;
   // Fills batch_ and lends it to response_ (the response Dispatch fills) as the reset or step
-  // body; with a reply slot (CheckReplySlot passed), the packed blob goes there.
+  // body; with a reply slot (CheckReplySlot passed), the packed blob goes there. A packed blob
+  // small enough for the message skips both: SpliceBatch writes the whole reply.
   void ReplyBatch(PoolEntry& entry, bool reset, std::optional<uint32_t> reply_slot);
   // Writes a kPacked batch reply whose blob travels in the message straight into serialized_,
   // from the pool's template and result, where protobuf would fill, walk and serialise a
