@@ -257,9 +257,7 @@ const std::string& Service::Handle(const std::string& client, const void* data, 
   response_.set_request_id(request_id);
   Status status;
   if (read_step) {
-    status = Step(client, step_.pool_id, step_.env_ids, step_.actions,
-                  step_.has_reply_slot ? std::optional<uint32_t>(step_.reply_slot) : std::nullopt,
-                  now_s);
+    status = Step(client, step_.pool_id, step_.env_ids, step_.actions, step_.reply_slot, now_s);
   } else if (request->has_reply_slot() && !batch) {
     status =
         InvalidField("reply_slot", request->reply_slot(), "is for reset and step requests only");

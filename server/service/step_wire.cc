@@ -152,8 +152,7 @@ bool ReadStepRequest(const void* data, size_t size, StepRequestView* out) {
   Reader in(begin, begin + size);
   out->protocol_version = 0;
   out->request_id = 0;
-  out->has_reply_slot = false;
-  out->reply_slot = 0;
+  out->reply_slot.reset();
   out->pool_id = 0;
   out->env_ids.clear();
   uint32_t seen = 0;
@@ -165,8 +164,9 @@ bool ReadStepRequest(const void* data, size_t size, StepRequestView* out) {
     } else if (field == kRequestRequestId && wire_type == kVarint) {
       if (!in.Varint(&out->request_id)) return false;
     } else if (field == kRequestReplySlot && wire_type == kVarint) {
-      if (!in.Varint32(&out->reply_slot)) return false;
-      out->has_reply_slot = true;
+      uint32_t slot;
+      if (!in.Varint32(&slot)) return false;
+      out->reply_slot = slot;
     } else if (field == kRequestStep && wire_type == kLengthDelimited) {
       Reader step(nullptr, nullptr);
       if (!in.Bytes(&step) || !ReadStep(step, out)) return false;

@@ -8,6 +8,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace atcsim {
@@ -33,8 +34,7 @@ struct StepRequestView {
 
   uint32_t protocol_version = 0;
   uint64_t request_id = 0;
-  bool has_reply_slot = false;
-  uint32_t reply_slot = 0;
+  std::optional<uint32_t> reply_slot;
   uint64_t pool_id = 0;
   std::vector<uint32_t> env_ids;  // empty: the whole pool
   ActionsView actions;            // its shape points into shape_storage

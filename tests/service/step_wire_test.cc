@@ -21,8 +21,8 @@ void RequireSame(const StepRequestView& view, const v1::Request& r) {
   REQUIRE(r.body_case() == v1::Request::kStep);
   CHECK(view.protocol_version == r.protocol_version());
   CHECK(view.request_id == r.request_id());
-  CHECK(view.has_reply_slot == r.has_reply_slot());
-  CHECK(view.reply_slot == r.reply_slot());
+  CHECK(view.reply_slot.has_value() == r.has_reply_slot());
+  CHECK(view.reply_slot.value_or(0) == r.reply_slot());
   const v1::StepRequest& step = r.step();
   CHECK(view.pool_id == step.pool_id());
   CHECK(view.env_ids == std::vector<uint32_t>(step.env_ids().begin(), step.env_ids().end()));
