@@ -363,10 +363,11 @@ class RemotePool:
         # round trip (Connection.round_trip_packed): the reply comes on the socket, not in a
         # slot, and the encoder can splice. It makes the Batch itself (a Python call fewer).
         self._whole_step_decoder = None
-        layout = self._packed_layout(num_envs) if self._packed_replies is not None else None
-        if (layout is not None and self._step_encoder.usable and
-                layout.size < TENSOR_FRAME_MIN_BYTES and  # else a frame: it would decline
-                (self.shared_slots is None or layout.size < SHARED_MEMORY_MIN_BYTES)):
+        if (self._packed_replies is not None and self._step_encoder.usable and
+                self._packed_reply(num_envs) is not None and  # None: a blob in a frame
+                (self.shared_slots is None or
+                 self._packed_layout(num_envs).size < SHARED_MEMORY_MIN_BYTES)):
+            layout = self._packed_layout(num_envs)
             constants = (("env_ids", self._all_ids),) + (() if self.with_state else
                                                          (("state", None),))
             self._whole_step_decoder = _wire.PackedReply(
