@@ -1,5 +1,6 @@
 #include "server/core/scenario.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
@@ -95,7 +96,56 @@ TEST_CASE("1000 aircraft work in a sector sized for them") {
   c.sector_size_nm = 120.0 * std::sqrt(1000 / 20.0);
   Scenario s;
   REQUIRE(GenerateScenario(c, 5, &s).ok());
-  CHECK(s.aircraft.size() == 1000);
+  REQUIRE(s.aircraft.size() == 1000);
+  const double side = c.sector_size_nm, lo = c.start_margin_nm, hi = side - c.start_margin_nm;
+  for (size_t i = 0; i < s.aircraft.size(); ++i) {
+    const AircraftStart& a = s.aircraft[i];
+    REQUIRE(a.x >= lo);
+    REQUIRE(a.x <= hi);
+    REQUIRE(a.y >= lo);
+    REQUIRE(a.y <= hi);
+    const bool on_border =
+        (a.exit_x == 0.0 || a.exit_x == side || a.exit_y == 0.0 || a.exit_y == side) &&
+        a.exit_x >= 0.0 && a.exit_x <= side && a.exit_y >= 0.0 && a.exit_y <= side;
+    REQUIRE(on_border);
+    REQUIRE(a.speed_kt >= 400.0);
+    REQUIRE(a.speed_kt < 500.0);
+    for (size_t j = i + 1; j < s.aircraft.size(); ++j) {
+      const AircraftStart& b = s.aircraft[j];
+      REQUIRE(std::hypot(a.x - b.x, a.y - b.y) >= 10.0);
+    }
+  }
+  // Starts spread over the whole sector, not packed into one part of it: every quarter holds
+  // about a quarter of them.
+  int quarter[4] = {0, 0, 0, 0};
+  for (const AircraftStart& a : s.aircraft) quarter[(a.x >= side / 2) + 2 * (a.y >= side / 2)]++;
+  for (int q : quarter) {
+    CHECK(q > 200);
+    CHECK(q < 300);
+  }
+}
+
+TEST_CASE("Speeds are uniform over [400, 500) kt") {
+  ScenarioConfig c;
+  c.num_aircraft = 20;
+  int bins[10] = {};
+  double sum = 0;
+  int n = 0;
+  for (uint64_t seed = 0; seed < 500; ++seed) {
+    Scenario s;
+    REQUIRE(GenerateScenario(c, seed, &s).ok());
+    for (const AircraftStart& a : s.aircraft) {
+      ++bins[std::min(9, static_cast<int>((a.speed_kt - 400.0) / 10.0))];
+      sum += a.speed_kt;
+      ++n;
+    }
+  }
+  // 10 000 speeds: 1000 expected per 10 kt bin (sd about 30), mean 450 (sd about 0.3).
+  for (int count : bins) {
+    CHECK(count > 880);
+    CHECK(count < 1120);
+  }
+  CHECK(sum / n == Approx(450.0).margin(1.5));
 }
 
 TEST_CASE("Invalid scenario configs name the field and value") {

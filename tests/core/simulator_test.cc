@@ -107,6 +107,54 @@ TEST_CASE("Intrusion counts match a brute-force reference on random states") {
   }
 }
 
+TEST_CASE("An aircraft that exits in a sub-step is not counted in that sub-step's intrusions") {
+  Scenario s;
+  // Aircraft 0 starts 5.5 NM from its exit and is within it after one sub-step (450 kt = 0.625
+  // NM); aircraft 1 flies a parallel track 3 NM east, so the pair is 3 NM apart throughout.
+  s.aircraft = {{50, 50, 50, 55.5, 450}, {53, 50, 53, 120, 450}};
+  Simulator sim(SimConfig{});
+  REQUIRE(sim.Reset(s).ok());
+  REQUIRE(sim.CountIntrusionsBruteForce() == 1);  // an intrusion before the sub-step
+  CHECK(sim.Advance() == 0);
+  CHECK_FALSE(sim.present(0));
+  CHECK(sim.total_intrusions() == 0);
+  CHECK_FALSE(sim.in_intrusion(0));
+  CHECK_FALSE(sim.in_intrusion(1));
+}
+
+TEST_CASE("Intrusion counts match the reference while aircraft reach their exits") {
+  // Crowded pairs next to their exits: each sub-step removes some aircraft while others intrude.
+  Rng rng(23);
+  int64_t removed_while_close = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    Scenario s;
+    const int m = 2 + static_cast<int>(rng.NextU64() % 30);
+    for (int i = 0; i < m; ++i) {
+      const double x = rng.Uniform(50, 70), y = rng.Uniform(50, 70);
+      // Exit 5.1 to 8 NM straight ahead of the start: reached within a few sub-steps.
+      const double bearing = rng.Uniform(0, 2 * M_PI), d = rng.Uniform(5.1, 8.0);
+      s.aircraft.push_back(
+          {x, y, x + d * std::sin(bearing), y + d * std::cos(bearing), rng.Uniform(400, 500)});
+    }
+    Simulator sim(SimConfig{});
+    REQUIRE(sim.Reset(s).ok());
+    while (sim.num_present() > 0) {
+      std::vector<uint8_t> close_before(m, 0);
+      for (int i : sim.present_list()) {
+        for (int j : sim.present_list()) {
+          if (i != j && std::hypot(sim.x(i) - sim.x(j), sim.y(i) - sim.y(j)) < 6.0) {
+            close_before[i] = 1;
+          }
+        }
+      }
+      const int counted = sim.Advance();
+      REQUIRE(counted == sim.CountIntrusionsBruteForce());
+      for (int i = 0; i < m; ++i) removed_while_close += close_before[i] && !sim.present(i);
+    }
+  }
+  CHECK(removed_while_close > 100);  // the case under test happened often
+}
+
 TEST_CASE("A pair closer than 5 NM for two sub-steps counts twice") {
   Scenario s;
   // Parallel tracks 4 NM apart, same speed, far from their exits.

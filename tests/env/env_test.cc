@@ -50,18 +50,61 @@ TEST_CASE("Individual termination: each agent's exit step is its last transition
 }
 
 TEST_CASE("Global termination: exits are not terminal; all get it when the episode ends") {
-  auto env = MakeEnv("SA", 3, 2, TerminationMode::kGlobal);
+  auto env = MakeEnv("SA", 4, 2, TerminationMode::kGlobal);
   OwnedBuffers b(env->spec());
-  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  // StaggeredExits plus a fourth aircraft that mirrors the third, so the last two exit together.
+  Scenario s = StaggeredExits();
+  s.aircraft.push_back({30, 90, 30, 20, 450});
+  REQUIRE(env->ResetToScenario(s, b.view()).ok());
   const std::vector<float> none = NoActionJoint(env->spec());
   REQUIRE(env->Step(none.data(), b.view()).ok());
-  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0});
-  CHECK(b.active == std::vector<uint8_t>{1, 1, 1});
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0, 0});
+  CHECK(b.active == std::vector<uint8_t>{1, 1, 1, 1});
   REQUIRE(env->Step(none.data(), b.view()).ok());
-  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0});
-  CHECK(b.active == std::vector<uint8_t>{0, 1, 1});
-  while (!env->episode_over()) REQUIRE(env->Step(none.data(), b.view()).ok());
-  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 1});
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0, 0});
+  CHECK(b.active == std::vector<uint8_t>{0, 1, 1, 1});
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 0, 0});
+  CHECK(b.active == std::vector<uint8_t>{0, 0, 1, 1});
+  while (!env->episode_over()) {
+    REQUIRE(env->Step(none.data(), b.view()).ok());
+    if (!env->episode_over()) REQUIRE(b.terminated == std::vector<uint8_t>{0, 0, 0, 0});
+  }
+  CHECK(b.active == std::vector<uint8_t>{0, 0, 1, 1});
+  CHECK(b.terminated == std::vector<uint8_t>{0, 0, 1, 1});
+  CHECK(b.truncated == std::vector<uint8_t>{0, 0, 0, 0});
+  CHECK(env->metrics().terminated);
+}
+
+TEST_CASE("The episode return is the sum of the step rewards") {
+  for (const std::string& name : EnvNames()) {
+    auto env = MakeEnv(name, 10, 4);
+    OwnedBuffers b(env->spec());
+    Rng rng(17);
+    std::vector<float> a(10 * env->spec().action_dim);
+    for (uint64_t seed = 0; seed < 3; ++seed) {
+      REQUIRE(env->Reset(seed, b.view()).ok());
+      double sum = 0;
+      int nonzero = 0;
+      while (!env->episode_over()) {
+        for (float& v : a) v = static_cast<float>(rng.Uniform(-1, 1));
+        REQUIRE(env->Step(a.data(), b.view()).ok());
+        // The shared reward: every active slot gets the same value.
+        float step_reward = 0.0f;
+        for (int i = 0; i < 10; ++i) {
+          if (b.active[i]) step_reward = b.reward[i];
+        }
+        for (int i = 0; i < 10; ++i) {
+          if (b.active[i]) REQUIRE(b.reward[i] == step_reward);
+        }
+        sum += step_reward;
+        nonzero += step_reward != 0.0f;
+      }
+      INFO(name << " seed " << seed);
+      CHECK(nonzero > 1);
+      CHECK(env->metrics().episode_return == sum);
+    }
+  }
 }
 
 TEST_CASE("Truncation marks the agents still present") {
@@ -155,6 +198,36 @@ TEST_CASE("SA executes at most one action per step, the highest priority") {
   const float negative[] = {-0.7f, 0.5f, -0.1f, 0.5f, -0.4f, 0.5f};
   REQUIRE(env->Step(negative, b.view()).ok());
   CHECK(env->last_executed().empty());
+}
+
+TEST_CASE("SA with priority_k = 2 executes the two highest priorities") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("SA", &c).ok());
+  c.scenario.num_aircraft = 3;
+  c.num_neighbours = 2;
+  c.priority_k = 2;
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  // Priorities 0.3, 0.9, 0.5 with distinct turns: aircraft 1 then 2 execute.
+  const float joint[] = {0.3f, 0.44f, 0.9f, -0.2f, 0.5f, 0.1f};
+  const double h1 = env->sim().heading_deg(1), h2 = env->sim().heading_deg(2);
+  const double h0 = env->sim().heading_deg(0);
+  REQUIRE(env->Step(joint, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{1, 2});
+  CHECK(env->sim().heading_deg(0) == h0);
+  CHECK(env->sim().heading_deg(1) == Approx(std::fmod(h1 - 0.2f * 22.5 + 360.0, 360.0)));
+  CHECK(env->sim().heading_deg(2) == Approx(h2 + 0.1f * 22.5));
+  CHECK(env->metrics().actions == 2);
+  // Aircraft 0 left in the first step: its top priority is ignored, the other two execute,
+  // the higher first.
+  const float departed_top[] = {0.9f, 0.5f, 0.2f, 0.5f, 0.7f, 0.5f};
+  REQUIRE(env->Step(departed_top, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{2, 1});
+  const float one_negative[] = {0.9f, 0.5f, -0.1f, 0.5f, 0.7f, 0.5f};
+  REQUIRE(env->Step(one_negative, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{2});
 }
 
 TEST_CASE("Departed agents cannot win the priority filter") {

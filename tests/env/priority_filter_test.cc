@@ -76,5 +76,34 @@ TEST_CASE("Priority filter equals a sort-based reference on random inputs") {
   }
 }
 
+TEST_CASE("The strided filter reads the priority column for every k") {
+  // Joint actions (priority, turn): turns are chosen to reverse the priorities' order, so a
+  // filter that reads the wrong column picks other slots.
+  Rng rng(29);
+  for (int trial = 0; trial < 3000; ++trial) {
+    const int slots = 1 + trial % 23;
+    const int k = 1 + trial % 5;
+    std::vector<float> joint(2 * slots);
+    std::vector<uint8_t> eligible(slots);
+    for (int i = 0; i < slots; ++i) {
+      joint[2 * i] = static_cast<float>(std::floor(rng.Uniform(-4.0, 4.0))) / 4.0f;
+      joint[2 * i + 1] = -joint[2 * i] + static_cast<float>(rng.Uniform(-0.1, 0.1));
+      eligible[i] = rng.Uniform(0.0, 1.0) < 0.8;
+    }
+    std::vector<int> want;
+    for (int i = 0; i < slots; ++i) {
+      if (eligible[i] && joint[2 * i] >= 0.0f) want.push_back(i);
+    }
+    std::stable_sort(want.begin(), want.end(),
+                     [&](int a, int b) { return joint[2 * a] > joint[2 * b]; });
+    if (static_cast<int>(want.size()) > k) want.resize(k);
+    std::vector<int> out(k);
+    const int chosen = PriorityFilterInto(joint.data(), 2, eligible.data(), slots, k, out.data());
+    out.resize(chosen);
+    INFO("trial " << trial << ", k = " << k);
+    CHECK(out == want);
+  }
+}
+
 }  // namespace
 }  // namespace atcsim

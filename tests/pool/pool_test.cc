@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
+#include <map>
 
 #include "server/core/rng.h"
 #include "server/tools/run_episode.h"
@@ -100,6 +101,51 @@ TEST_CASE("Autoreset: the step after the end resets, ignores the action, reports
   CHECK(pool->env(1).metrics().actions == 0);  // the all-turn action was not executed
   CHECK(r.state.size() == 4 * 4);
   CHECK(r.state[3] == 1.0);  // present flag
+}
+
+// Every field of two episodes' metrics, so a mismatch names the field.
+void CheckSameMetrics(const EpisodeMetrics& a, const EpisodeMetrics& b) {
+  CHECK(a.seed == b.seed);
+  CHECK(a.num_aircraft == b.num_aircraft);
+  CHECK(a.intrusions == b.intrusions);
+  CHECK(a.actions == b.actions);
+  CHECK(a.actions_per_aircraft == b.actions_per_aircraft);
+  CHECK(a.distance_overhead == b.distance_overhead);
+  CHECK(a.steps == b.steps);
+  CHECK(a.aircraft_exited == b.aircraft_exited);
+  CHECK(a.episode_return == b.episode_return);
+  CHECK(a.terminated == b.terminated);
+  CHECK(a.truncated == b.truncated);
+}
+
+TEST_CASE("The episode an autoreset closes is the one that ended, metrics and all") {
+  ThreadPool tp(2);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("SA", 10), 8, {}, 5, false, &pool).ok());
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
+  Rng rng(8);
+  std::vector<float> actions(8 * 10 * 2);
+  std::map<uint32_t, EpisodeMetrics> ended;  // by env, the episode reported as it ended
+  int closed = 0;
+  for (int step = 0; step < 3000 && closed < 16; ++step) {
+    for (float& v : actions) v = static_cast<float>(rng.Uniform(-1, 1));
+    REQUIRE(pool->Step({}, actions.data(), actions.size(), &tp, &r).ok());
+    for (const FinishedEpisode& e : r.episodes) {
+      if (!e.closed_by_autoreset) {
+        CHECK(e.metrics.steps > 0);
+        CHECK(e.metrics.episode_return != 0.0);
+        ended[e.env_id] = e.metrics;
+        continue;
+      }
+      REQUIRE(ended.count(e.env_id) == 1);
+      INFO("env " << e.env_id << " at step " << step);
+      CheckSameMetrics(e.metrics, ended[e.env_id]);
+      ended.erase(e.env_id);
+      ++closed;
+    }
+  }
+  CHECK(closed >= 16);
 }
 
 TEST_CASE("Pool calls are all-or-nothing") {
