@@ -116,7 +116,7 @@ target_link_libraries(atcsim-baseline PRIVATE atcsim_env)
 add_executable(atcsim-rollout server/tools/atcsim_rollout.cc server/tools/flags.cc)
 target_link_libraries(atcsim-rollout PRIVATE atcsim_env)
 add_executable(atcsim-digest server/tools/atcsim_digest.cc)
-target_link_libraries(atcsim-digest PRIVATE atcsim_env)
+target_link_libraries(atcsim-digest PRIVATE atcsim_pool)
 
 if(ATCSIM_BUILD_TESTS)
   find_package(Catch2 REQUIRED)
@@ -143,6 +143,10 @@ if(ATCSIM_BUILD_TESTS)
   add_test(NAME server_exports_cached_getpid
            COMMAND sh -c "nm -D --defined-only \"$1\" | grep -qw getpid" sh
                    $<TARGET_FILE:atcsim-server>)
+  # Every build steps the fixed episodes to the committed bits; a change of behaviour made on
+  # purpose updates the file in the same commit (build/atcsim-digest > tests/reference_digest.txt).
+  add_test(NAME digest_matches_reference
+           COMMAND atcsim-digest --check ${CMAKE_CURRENT_SOURCE_DIR}/tests/reference_digest.txt)
 endif()
 
 if(ATCSIM_BUILD_BENCH)
