@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs the tests again against sanitized builds (scripts/test.sh calls it after the plain run):
-# - AddressSanitizer + UndefinedBehaviorSanitizer: every Catch2 test, then the whole pytest suite
-#   with the instrumented atcsim-server behind every socket (the bad-input tests included), and
-#   leak checks when each server exits;
+# - AddressSanitizer + UndefinedBehaviorSanitizer: every Catch2 test, then the pytest suite (less
+#   the benchmark scripts' tests) with the instrumented atcsim-server behind every socket (the
+#   bad-input tests included), and leak checks when each server exits;
 # - ThreadSanitizer: the tests of the worker pool and of the env pool, which steps batches on
 #   several threads. The service's and the server's tests stay out: Debian's libprotobuf and libzmq
 #   are not instrumented. protobuf's map_field.h adds two fields to MapFieldBase under TSan, so
@@ -41,17 +41,20 @@ sanitized_build() {
 asan_dir="$BUILD_DIR-asan"
 sanitized_build address,undefined "$asan_dir"
 log "C++ tests under ASan + UBSan"
-ctest --test-dir "$asan_dir" --output-on-failure -j "$(nproc)"
+ctest --test-dir "$asan_dir" --output-on-failure --no-tests=error -j "$(nproc)"
 fail_on_reports "C++ tests under ASan + UBSan"
 log "Python and integration tests against an ASan + UBSan atcsim-server"
+# The benchmark scripts' tests check the scripts' accounting, not the server: they run once, in
+# scripts/test.sh.
 ATCSIM_BUILD_DIR="$asan_dir" ATCSIM_SERVER="$asan_dir/atcsim-server" \
-  "$VENV/bin/python" -m pytest -q "$ROOT/tests/python"
+  "$VENV/bin/python" -m pytest -q -rs "$ROOT/tests/python" \
+  --ignore "$ROOT/tests/python/test_client_bench.py" --ignore "$ROOT/tests/python/test_core_bench.py"
 fail_on_reports "pytest against the ASan + UBSan server"
 
 tsan_dir="$BUILD_DIR-tsan"
 tsan_tests=(pool_thread_pool_test pool_pool_test)
 sanitized_build thread "$tsan_dir" "${tsan_tests[@]}"
 log "threaded C++ tests under TSan"
-ctest --test-dir "$tsan_dir" --output-on-failure -j "$(nproc)" \
+ctest --test-dir "$tsan_dir" --output-on-failure --no-tests=error -j "$(nproc)" \
   -R "^($(IFS='|'; echo "${tsan_tests[*]}")):"
 fail_on_reports "threaded C++ tests under TSan"

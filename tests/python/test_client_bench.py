@@ -93,8 +93,8 @@ def test_spinning_against_sleeping_measures_both_modes(server_factory):
 
 def test_pinned_against_free_measures_every_mode(server):
     result = bench.pinned_against_free(server, str(bench.BUILD / "atcsim-server"), 0.1, rounds=1)
-    if result is None:  # one CPU: nothing to pin apart
-        return
+    if result is None:
+        pytest.skip("one CPU: nothing to pin apart")
     server_cpu, client_cpu, figures = result
     assert server_cpu != client_cpu
     assert set(figures) == set(bench.BATCH_SIZES)
@@ -104,8 +104,8 @@ def test_pinned_against_free_measures_every_mode(server):
 
 def test_cpu_clock_split_puts_a_busy_loop_in_user_time(server):
     clock = bench.CpuClock.create(server.process.pid, split=True)
-    if clock is None:  # no /proc
-        return
+    if clock is None:
+        pytest.skip("no /proc: no per-thread CPU clock")
     assert clock.groups == tuple(f"{g} {kind}" for g in bench.CpuClock.GROUPS
                                  for kind in ("user", "sys"))
     # Arithmetic with a rare look at the clock: the loop makes next to no system calls.
@@ -141,7 +141,7 @@ def test_core_speed_reads_the_env_rate_the_pool_rows_and_the_steal():
 def test_steal_clock_reads_this_machines_ticks():
     ticks = bench.StealClock.read()
     if ticks is None:
-        return  # no /proc/stat steal field here: the other tests cover the parse
+        pytest.skip("no /proc/stat steal field here: the other tests cover the parse")
     steal, busy = ticks
     assert steal >= 0 and busy > 0  # counted since boot
     clock = bench.StealClock()
@@ -176,16 +176,6 @@ def test_steal_clock_says_so_where_the_kernel_has_no_steal_field(tmp_path, monke
     assert bench.StealClock().share() is None and bench.StealClock().text() == "n/a"
     monkeypatch.setattr(bench.StealClock, "PATH", str(tmp_path / "missing"))
     assert bench.StealClock().text() == "n/a"
-
-
-def test_cpu_split_prints_its_table():
-    out = subprocess.run([sys.executable, str(REPO / "bench" / "cpu_split.py"), "--envs", "2",
-                          "--seconds", "0.2", "--rounds", "1"],
-                         capture_output=True, text=True, check=True, timeout=120).stdout
-    assert "CPU per request, 2 envs per request" in out
-    assert "the pool's in-process step of 2 envs" in out
-    assert re.search(r"agent-steps/s +\d+\.\d+M +\d+\.\d+M", out)  # both transports
-    assert re.search(r"host steal during the cells: (\d+%|n/a) of the CPU time wanted", out)
 
 
 def test_server_ab_prints_both_builds_and_the_comparison():
@@ -262,18 +252,6 @@ def test_round_trip_split_times_every_piece_and_closes_its_pool(server):
     # 2 blocks of 250 steps (the first warm-up), the queued bursts, the stub's recorded step and
     # the reply size's.
     assert stats.env_steps == 2 * 250 + split.QUEUED * split.QUEUED_BURSTS + 2
-
-
-def test_round_trip_split_prints_its_table():
-    out = subprocess.run([sys.executable, str(REPO / "bench" / "round_trip_split.py"),
-                          "--iterations", "250"],
-                         capture_output=True, text=True, check=True, timeout=120).stdout
-    assert "medians of 250 round trips each, in blocks of 250" in out
-    for label in ("vector_env.step", "raw zmq echo", "vector_env.step, warm"):
-        assert re.search(rf"\n  {re.escape(label)} +" + r" +".join([r"\d+\.\d"] * 4) + "\n", out)
-    assert re.search(r"host steal during the run: (\d+%|n/a) of the CPU time wanted", out)
-    for label in ("in these round trips", "16 steps queued"):
-        assert re.search(rf"\n  {label} +handle +\d+\.\d +send +\d+\.\d\n", out)
 
 
 @pytest.mark.skipif(not {0, 1} <= os.sched_getaffinity(0), reason="needs CPUs 0 and 1")

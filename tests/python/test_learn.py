@@ -8,17 +8,16 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
-
-import atcsim  # noqa: E402
-from atcsim.learn.normalizer import ObsNormalizer  # noqa: E402
-from atcsim.learn.policy import Policy  # noqa: E402
-from atcsim.learn.replay import ReplayBuffer  # noqa: E402
-from atcsim.learn.rollout import run_scenarios, summarize  # noqa: E402
-from atcsim.learn.sac import SAC, SACConfig  # noqa: E402
-from atcsim.learn.trainer import TrainConfig, Trainer  # noqa: E402
-from conftest import BUILD  # noqa: E402
+import atcsim
+from atcsim.learn.normalizer import ObsNormalizer
+from atcsim.learn.policy import Policy
+from atcsim.learn.replay import ReplayBuffer
+from atcsim.learn.rollout import run_scenarios, summarize
+from atcsim.learn.sac import SAC, SACConfig
+from atcsim.learn.trainer import TrainConfig, Trainer
+from conftest import BUILD
 
 
 def test_replay_buffer_wraps_around():
