@@ -123,14 +123,14 @@ def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, 
     fields = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
               "autoreset", "state")
     checked, ended, with_frames = 0, 0, 0
-    requests = [pool.reset_async()]
+    requests = [(pool.reset_async(), None)]
     for k in range(1500 if aircraft < 10 else 300):
         ids = None if k % 3 else sorted(rng.choice(envs, size=envs // 2, replace=False).tolist())
         count = envs if ids is None else envs // 2
         actions = rng.uniform(-1, 1, (count, aircraft, 1)).astype(np.float32)
-        requests.append(pool.step_async(actions, ids))
-    for request_id in requests:
-        known_ids = pool._ids_in_flight.pop(request_id)
+        requests.append((pool.step_async(actions, ids), ids))
+    for request_id, ids in requests:
+        known_ids = np.arange(envs) if ids is None else np.array(ids, np.int64)
         body, frames = conn.recv_with_frames(request_id)
         with_frames += len(frames) > 0
         assert (len(body.packed) > 0) == (layout == "packed" and not frames)
@@ -206,8 +206,7 @@ def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server
     # 16 envs x 20 aircraft: a blob over 32 KiB, so it travels as a frame.
     pool = RemotePool(conn, {"env": "SA", "num_aircraft": 20}, 16, base_seed=1, with_state=True,
                       shared_memory=False)
-    request_id = pool.reset_async()
-    ids = pool._ids_in_flight.pop(request_id)
+    request_id, ids = pool.reset_async(), np.arange(16)
     body, frames = conn.recv_with_frames(request_id)
     assert len(frames) == 1 and not body.packed
     want = pool.decode(body, ids, frames)
@@ -222,7 +221,7 @@ def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server
     # Half the envs: under 32 KiB, the blob rides in the message.
     half = pool.step(np.zeros((8, 20, 2), np.float32), list(range(8)))
     request_id = pool.step_async(np.zeros((8, 20, 2), np.float32), list(range(8)))
-    ids = pool._ids_in_flight.pop(request_id)
+    ids = np.arange(8)
     body, frames = conn.recv_with_frames(request_id)
     assert not frames and body.packed
     short = pb.Batch()

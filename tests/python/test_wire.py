@@ -3,6 +3,7 @@ every reply it takes, declines every other without losing it, and the pools use 
 
 import numpy as np
 import pytest
+import zmq
 
 import atcsim
 from atcsim import remote_pool
@@ -23,19 +24,22 @@ def test_the_extension_is_built():
 
 
 def raw_replies(pool, conn, requests):
-    """Each request's reply frame straight off the socket, with the ids the pool asked for."""
+    """Each request's reply as the frame the decoders read, received the way protocol tests
+    receive (Connection.recv_raw) and encoded again, with the env ids the request named. A
+    request is its id (the whole pool) or (id, env ids)."""
     out = []
-    for request_id in requests:
-        frame = conn._receive_frame(None)
-        assert frame.bytes and pb.Response.FromString(frame.bytes).request_id == request_id
-        conn._outstanding.discard(request_id)
-        out.append((request_id, pool._ids_in_flight.pop(request_id), frame))
+    for request in requests:
+        request_id, env_ids = request if isinstance(request, tuple) else (request, None)
+        response = conn.recv_raw()
+        assert response.request_id == request_id
+        ids = np.arange(pool.num_envs) if env_ids is None else np.array(env_ids, np.int64)
+        out.append((request_id, ids, zmq.Frame(response.SerializeToString())))
     return out
 
 
-def protobuf_batch(pool, conn, frame, ids):
-    response, frames = conn._read(frame)
-    return pool.decode(getattr(response, response.WhichOneof("body")), ids, frames)
+def protobuf_batch(pool, frame, ids):
+    response = pb.Response.FromString(frame.bytes)
+    return pool.decode(getattr(response, response.WhichOneof("body")), ids, ())
 
 
 @pytest.mark.parametrize("with_state", [False, True])
@@ -51,10 +55,10 @@ def test_every_reply_it_takes_decodes_as_protobuf_does(server, with_state):
     for k in range(1500):
         ids = None if k % 4 else [3, 1]
         actions = rng.uniform(-1, 1, (4 if ids is None else 2, 5, 1)).astype(np.float32)
-        requests.append(pool.step_async(actions, ids))
+        requests.append((pool.step_async(actions, ids), ids))
     with_episodes = 0
     for request_id, ids, frame in raw_replies(pool, conn, requests):
-        want = protobuf_batch(pool, conn, frame, ids)
+        want = protobuf_batch(pool, frame, ids)
         got = pool._packed_reply(len(ids))(frame, request_id)
         assert got is not None and len(got) == (9 if with_state else 8)
         assert got[-1] == want.episodes
@@ -283,7 +287,6 @@ def test_a_step_that_times_out_leaves_the_next_one_its_own_reply(server):
     got, want = env.step(actions), twin.step(actions)
     for a, b in zip(got[:4], want[:4]):
         assert np.array_equal(a, b)
-    assert len(env._connection._pending) == 1  # the late reply, which nobody waits for
     env.close()
     twin.close()
 
@@ -416,10 +419,9 @@ def test_a_blob_in_a_frame_of_its_own_is_left_to_protobuf(server):
     assert pool._packed_reply(8) is not None
     pool.reset()
     request_id = pool.step_async(np.zeros((16, 20, 2), np.float32))
-    [(_, ids, frame)] = raw_replies(pool, conn, [request_id])
-    assert frame.more  # the blob follows
-    rest = conn._socket.recv(copy=False)
-    assert not rest.more and len(rest) == pool._packed_layout(16).size
+    body, frames = conn.recv_with_frames(request_id)
+    assert not body.packed and len(frames) == 1  # the blob follows the message
+    assert len(frames[0]) == pool._packed_layout(16).size
     full = pool.step(np.zeros((16, 20, 2), np.float32))
     half = pool.step(np.zeros((8, 20, 2), np.float32), list(range(8)))
     assert full.obs.shape == (16, 20, 36) and half.obs.shape == (8, 20, 36)
