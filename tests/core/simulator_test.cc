@@ -2,6 +2,7 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <utility>
 
 #include "server/core/rng.h"
 
@@ -164,6 +165,18 @@ TEST_CASE("A pair closer than 5 NM for two sub-steps counts twice") {
   CHECK(sim.Advance() == 1);
   CHECK(sim.Advance() == 1);
   CHECK(sim.total_intrusions() == 2);
+}
+
+TEST_CASE("A pair exactly 5 NM apart is separated; just under 5 NM it is not") {
+  // Parallel tracks due north: x stays exact, so the distance is exactly the track spacing.
+  for (const auto& [spacing, intrusions] : {std::pair{5.0, 0}, std::pair{4.999, 1}}) {
+    Scenario s;
+    s.aircraft = {{30, 30, 30, 120, 450}, {30 + spacing, 30, 30 + spacing, 120, 450}};
+    Simulator sim(SimConfig{});
+    REQUIRE(sim.Reset(s).ok());
+    CHECK(sim.Advance() == intrusions);
+    CHECK(sim.in_intrusion(0) == (intrusions > 0));
+  }
 }
 
 TEST_CASE("Distance overhead counts the remaining straight distance of present aircraft") {
