@@ -1,5 +1,6 @@
-// atcsim-baseline: runs the no-action baseline over a named scenario set and prints the metrics
-// table (paper §2.3: "all the scenarios were also run without taking any action").
+// atcsim-baseline: runs the no-action baseline (paper §2.3: "all the scenarios were also run
+// without taking any action") or the MVP resolver over a named scenario set and prints the
+// metrics table.
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -7,6 +8,7 @@
 #include <sstream>
 
 #include "server/env/env.h"
+#include "server/env/mvp.h"
 #include "server/tools/flags.h"
 #include "server/tools/run_episode.h"
 
@@ -34,11 +36,30 @@ int Fail(const Status& s) {
   return 2;
 }
 
+// Runs one episode from the env's reset state under the named policy ("none" or "mvp").
+void RunEpisode(Env* env, bool mvp, const MvpConfig& mvp_config, OwnedBuffers* buffers) {
+  std::vector<float> actions = NoActionJoint(env->spec());
+  while (!env->episode_over()) {
+    if (mvp) MvpJointAction(*env, mvp_config, actions.data());
+    env->Step(actions.data(), buffers->view());
+  }
+}
+
 int Main(int argc, char** argv) {
   Flags flags(
-      "atcsim-baseline: no-action baseline over a named scenario set.\n"
-      "Usage: atcsim-baseline [--env SA] [--set test] [--aircraft 10,15,20] [--scenarios 1000]");
+      "atcsim-baseline: the no-action baseline, or the MVP resolver, over a named scenario set.\n"
+      "Usage: atcsim-baseline [--env SA] [--policy none] [--set test] [--aircraft 10,15,20]\n"
+      "                       [--scenarios 1000]");
   flags.Define("env", "SA", "environment: SA, PA, PL5, PL20 or RE");
+  flags.Define("policy", "none",
+               "none (no action) or mvp (the Modified Voltage Potential resolver)");
+  const MvpConfig mvp_defaults;
+  flags.Define("mvp-lookahead-s", std::to_string(mvp_defaults.lookahead_s),
+               "MVP: conflicts are predicted this far ahead");
+  flags.Define("mvp-margin", std::to_string(mvp_defaults.margin),
+               "MVP: the protected zone is the separation minimum times this");
+  flags.Define("mvp-min-turn-deg", std::to_string(mvp_defaults.min_turn_deg),
+               "MVP: smaller heading changes are not instructed");
   flags.Define("set", "test", "scenario set: train, validation or test");
   flags.Define("aircraft", "10,15,20", "comma-separated aircraft counts M");
   flags.Define("scenarios", "1000", "scenarios per aircraft count (at most the set size)");
@@ -50,6 +71,27 @@ int Main(int argc, char** argv) {
   EnvConfig base;
   Status s = MakeEnvConfig(flags.Get("env"), &base);
   if (!s.ok()) return Fail(s);
+  const std::string& policy = flags.Get("policy");
+  if (policy != "none" && policy != "mvp") {
+    return Fail(InvalidField("--policy", policy, "must be none or mvp"));
+  }
+  const bool mvp = policy == "mvp";
+  MvpConfig mvp_config;
+  if (!(s = flags.GetDouble("mvp-lookahead-s", &mvp_config.lookahead_s)).ok() ||
+      !(s = flags.GetDouble("mvp-margin", &mvp_config.margin)).ok() ||
+      !(s = flags.GetDouble("mvp-min-turn-deg", &mvp_config.min_turn_deg)).ok()) {
+    return Fail(s);
+  }
+  if (!(mvp_config.lookahead_s > 0 && std::isfinite(mvp_config.lookahead_s))) {
+    return Fail(
+        InvalidField("--mvp-lookahead-s", mvp_config.lookahead_s, "must be finite and > 0"));
+  }
+  if (!(mvp_config.margin >= 1 && std::isfinite(mvp_config.margin))) {
+    return Fail(InvalidField("--mvp-margin", mvp_config.margin, "must be finite and >= 1"));
+  }
+  if (!(mvp_config.min_turn_deg >= 0)) {
+    return Fail(InvalidField("--mvp-min-turn-deg", mvp_config.min_turn_deg, "must be >= 0"));
+  }
 
   if (!flags.Get("replay").empty()) {
     std::ifstream in(flags.Get("replay"));
@@ -64,9 +106,8 @@ int Main(int argc, char** argv) {
     std::unique_ptr<Env> env;
     if (!(s = Env::Create(base, &env)).ok()) return Fail(s);
     OwnedBuffers buffers(env->spec());
-    const std::vector<float> none = NoActionJoint(env->spec());
     if (!(s = env->ResetToScenario(scenario, buffers.view())).ok()) return Fail(s);
-    while (!env->episode_over()) env->Step(none.data(), buffers.view());
+    RunEpisode(env.get(), mvp, mvp_config, &buffers);
     const EpisodeMetrics& m = env->metrics();
     std::printf("intrusions=%lld actions=%lld distance_overhead=%.6f steps=%d exited=%d/%d\n",
                 static_cast<long long>(m.intrusions), static_cast<long long>(m.actions),
@@ -86,10 +127,12 @@ int Main(int argc, char** argv) {
   std::ofstream csv;
   if (!flags.Get("csv").empty()) {
     csv.open(flags.Get("csv"));
-    csv << "env,set,num_aircraft,index,seed,intrusions,actions,distance_overhead,steps,exited\n";
+    csv << "env,policy,set,num_aircraft,index,seed,intrusions,actions,distance_overhead,steps,"
+           "exited\n";
   }
-  std::printf("no-action baseline: env=%s set=%s scenarios=%lld per count\n",
-              flags.Get("env").c_str(), flags.Get("set").c_str(), scenarios);
+  std::printf("%s: env=%s set=%s scenarios=%lld per count\n",
+              mvp ? "MVP resolver" : "no-action baseline", flags.Get("env").c_str(),
+              flags.Get("set").c_str(), scenarios);
   std::printf("%4s %22s %18s %22s %10s %8s\n", "M", "intrusions (mean±sd)", "actions/aircraft",
               "distance overhead", "exited", "steps");
   for (long long count : counts) {
@@ -98,7 +141,6 @@ int Main(int argc, char** argv) {
     std::unique_ptr<Env> env;
     if (!(s = Env::Create(config, &env)).ok()) return Fail(s);
     OwnedBuffers buffers(env->spec());
-    const std::vector<float> none = NoActionJoint(env->spec());
     Moments intrusions, actions, overhead, exited, steps;
     for (long long k = 0; k < scenarios; ++k) {
       uint64_t seed;
@@ -107,7 +149,7 @@ int Main(int argc, char** argv) {
       if (k == 0 && count == counts.front() && !flags.Get("export").empty()) {
         std::ofstream(flags.Get("export")) << ScenarioToJson(env->scenario()) << "\n";
       }
-      while (!env->episode_over()) env->Step(none.data(), buffers.view());
+      RunEpisode(env.get(), mvp, mvp_config, &buffers);
       const EpisodeMetrics& m = env->metrics();
       intrusions.Add(m.intrusions);
       actions.Add(static_cast<double>(m.actions) / m.num_aircraft);
@@ -115,9 +157,9 @@ int Main(int argc, char** argv) {
       exited.Add(static_cast<double>(m.aircraft_exited) / m.num_aircraft);
       steps.Add(m.steps);
       if (csv.is_open()) {
-        csv << flags.Get("env") << "," << flags.Get("set") << "," << count << "," << k << ","
-            << seed << "," << m.intrusions << "," << m.actions << "," << m.distance_overhead << ","
-            << m.steps << "," << m.aircraft_exited << "\n";
+        csv << flags.Get("env") << "," << policy << "," << flags.Get("set") << "," << count << ","
+            << k << "," << seed << "," << m.intrusions << "," << m.actions << ","
+            << m.distance_overhead << "," << m.steps << "," << m.aircraft_exited << "\n";
       }
     }
     std::printf("%4lld %12.2f ± %7.2f %10.3f ± %5.3f %12.4f ± %7.4f %9.1f%% %8.1f\n", count,
