@@ -134,7 +134,9 @@ if(ATCSIM_BUILD_TESTS)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)
     target_link_libraries(${target} PRIVATE atcsim_service atcsim_test_main)
-    catch_discover_tests(${target} TEST_PREFIX "${target}:")
+    # --warn NoTests: a name ctest cuts (at a ';') matches no test case, which must fail, not
+    # pass with nothing run.
+    catch_discover_tests(${target} TEST_PREFIX "${target}:" EXTRA_ARGS --warn NoTests)
   endforeach()
   # The server's getpid (server/service/cached_pid.h) replaces libc's only where it is linked.
   target_sources(service_cached_pid_test PRIVATE server/service/cached_pid.cc)

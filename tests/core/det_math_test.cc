@@ -71,7 +71,7 @@ double BranchyAtan2(double y, double x) {
 
 bool SameBits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
-TEST_CASE("AtanUnit equals AtanNonNegative bit for bit on [0, 1]") {
+TEST_CASE("AtanUnit equals AtanNonNegative bit for bit from 0 to 1") {
   Rng rng(7);
   int mismatches = 0;
   for (int k = 0; k < 200000; ++k) {
@@ -111,7 +111,7 @@ TEST_CASE("BearingDeg is clockwise from north") {
   CHECK(detmath::BearingDeg(1, 1) == Approx(45.0));
 }
 
-TEST_CASE("WrapDeg180 maps into (-180, 180]") {
+TEST_CASE("WrapDeg180 maps above -180 and up to 180") {
   CHECK(detmath::WrapDeg180(180) == 180.0);
   CHECK(detmath::WrapDeg180(-180) == 180.0);
   CHECK(detmath::WrapDeg180(190) == Approx(-170.0));

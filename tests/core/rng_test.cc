@@ -14,7 +14,7 @@ TEST_CASE("SplitMix64 reproduces the reference sequence for seed 0") {
   CHECK(rng.NextU64() == 0x06C45D188009454FULL);
 }
 
-TEST_CASE("NextUnit stays in [0, 1) and Uniform in [lo, hi)") {
+TEST_CASE("NextUnit stays from 0 up to 1 and Uniform from lo up to hi") {
   Rng rng(123);
   double lo = 1, hi = 0, sum = 0;
   const int n = 100000;

@@ -125,7 +125,7 @@ TEST_CASE("1000 aircraft work in a sector sized for them") {
   }
 }
 
-TEST_CASE("Speeds are uniform over [400, 500) kt") {
+TEST_CASE("Speeds are uniform from 400 up to 500 kt") {
   ScenarioConfig c;
   c.num_aircraft = 20;
   int bins[10] = {};

@@ -167,7 +167,7 @@ TEST_CASE("A pair closer than 5 NM for two sub-steps counts twice") {
   CHECK(sim.total_intrusions() == 2);
 }
 
-TEST_CASE("A pair exactly 5 NM apart is separated; just under 5 NM it is not") {
+TEST_CASE("A pair exactly 5 NM apart is separated, just under 5 NM it is not") {
   // Parallel tracks due north: x stays exact, so the distance is exactly the track spacing.
   for (const auto& [spacing, intrusions] : {std::pair{5.0, 0}, std::pair{4.999, 1}}) {
     Scenario s;

@@ -49,7 +49,7 @@ TEST_CASE("Individual termination: each agent's exit step is its last transition
   CHECK(env->metrics().aircraft_exited == 3);
 }
 
-TEST_CASE("Global termination: exits are not terminal; all get it when the episode ends") {
+TEST_CASE("Global termination: exits are not terminal, all get it when the episode ends") {
   auto env = MakeEnv("SA", 4, 2, TerminationMode::kGlobal);
   OwnedBuffers b(env->spec());
   // StaggeredExits plus a fourth aircraft that mirrors the third, so the last two exit together.

@@ -74,7 +74,7 @@ TEST_CASE("Fixed action cost and the 1 degree threshold in PL5") {
   CHECK(env->metrics().actions == 2);
 }
 
-TEST_CASE("PA and RE execute any non-zero turn; PL5 would not") {
+TEST_CASE("PA and RE execute any non-zero turn, PL5 would not") {
   const float tiny = 0.01f;  // 0.225 degrees
   for (const char* name : {"PA", "RE"}) {
     auto env = MakeEnv(name, 2, 1);

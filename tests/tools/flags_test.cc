@@ -101,7 +101,7 @@ TEST_CASE("Flags' typed getters name the flag and the text they could not read")
   }
 }
 
-TEST_CASE("--help is a request, not a flag; the help lists every flag's default in order") {
+TEST_CASE("--help is a request, not a flag, and the help lists every flag's default in order") {
   Flags flags = ExampleFlags();
   std::string error;
   REQUIRE(ParseArgs(&flags, {"--threads", "2", "-h"}, &error));
