@@ -94,7 +94,7 @@ Status DigestPool(uint64_t* digest) {
   Rng rng(Mix64(0x9001));
   std::vector<float> actions(static_cast<size_t>(pool->num_envs()) * pool->spec().num_agents *
                              pool->spec().action_dim);
-  for (int step = 0; step < 600; ++step) {
+  for (int step = 0; step < 1500; ++step) {
     for (float& a : actions) a = static_cast<float>(rng.Uniform(-1.0, 1.0));
     s = pool->Step({}, actions.data(), actions.size(), &threads, &out);
     if (!s.ok()) return s;

@@ -128,6 +128,43 @@ TEST_CASE("Truncation marks the agents still present") {
   CHECK(env->Step(none.data(), b.view()).code() == StatusCode::kFailedPrecondition);
 }
 
+TEST_CASE("An episode whose last aircraft exits at the time limit is terminated, not truncated") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PA", &c).ok());
+  c.scenario.num_aircraft = 2;
+  c.max_time_s = 5;  // one step, in which both exit
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(
+      env->ResetToScenario(Crafted({{50, 50, 50, 55.5, 450}, {90, 50, 90, 44.5, 450}}), b.view())
+          .ok());
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(env->episode_over());
+  CHECK(b.terminated == std::vector<uint8_t>{1, 1});
+  CHECK(b.truncated == std::vector<uint8_t>{0, 0});
+  CHECK(env->metrics().terminated);
+  CHECK_FALSE(env->metrics().truncated);
+}
+
+TEST_CASE("A departed aircraft gets no reward, no turn and no action count") {
+  auto env = MakeEnv("PA", 3, 2);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(none.data(), b.view()).ok());  // aircraft 0 exits
+  const double heading = env->sim().heading_deg(0);
+  const float turns[] = {1.0f, 0.0f, 0.5f};
+  REQUIRE(env->Step(turns, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{2});
+  CHECK(env->metrics().actions == 1);
+  CHECK(env->metrics().actions_per_aircraft == std::vector<int32_t>{0, 0, 1});
+  CHECK(env->sim().heading_deg(0) == heading);
+  CHECK(b.reward[2] < 0.0f);  // the turn's cost
+  CHECK(b.reward[0] == 0.0f);
+}
+
 TEST_CASE("No-action episodes end by 350 steps, every aircraft exiting") {
   auto env = MakeEnv("SA", 20, 4);
   OwnedBuffers b(env->spec());

@@ -74,7 +74,7 @@ TEST_CASE("Fixed action cost and the 1 degree threshold in PL5") {
   CHECK(env->metrics().actions == 2);
 }
 
-TEST_CASE("PA and RE execute any non-zero turn, PL5 would not") {
+TEST_CASE("PA and RE execute any non-zero turn") {
   const float tiny = 0.01f;  // 0.225 degrees
   for (const char* name : {"PA", "RE"}) {
     auto env = MakeEnv(name, 2, 1);
@@ -84,6 +84,20 @@ TEST_CASE("PA and RE execute any non-zero turn, PL5 would not") {
     REQUIRE(env->Step(joint, b.view()).ok());
     CHECK(env->last_executed() == std::vector<int>{0});
   }
+}
+
+TEST_CASE("PL5 executes a turn of exactly min_turn_deg and drops a smaller one") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PL5", &c).ok());
+  c.scenario.num_aircraft = 2;
+  REQUIRE(SetConfigParam("min_turn_deg", 11.25, &c).ok());  // action 0.5 x 22.5, exactly
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(ParallelIntruders(), b.view()).ok());
+  const float joint[] = {0.5f, std::nextafter(0.5f, 0.0f)};
+  REQUIRE(env->Step(joint, b.view()).ok());
+  CHECK(env->last_executed() == std::vector<int>{0});
 }
 
 TEST_CASE("RE reward: Badea et al.'s per-aircraft sum") {
@@ -96,6 +110,21 @@ TEST_CASE("RE reward: Badea et al.'s per-aircraft sum") {
   CHECK(t.intrusion == 0.0);
   CHECK(t.drift == 0.0);
   CHECK(t.badea == Approx(2 * (-10.0 + 0.2 * 0.5)).margin(1e-9));
+}
+
+TEST_CASE("RE reward with drift: each aircraft's term falls with its drift") {
+  auto env = MakeEnv("RE", 2, 1);
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(ParallelIntruders(), b.view()).ok());
+  const float turns[] = {1.0f, -0.5f};  // 22.5 and -11.25 degrees off the exit bearing
+  REQUIRE(env->Step(turns, b.view()).ok());
+  double want = 0;
+  for (int i = 0; i < 2; ++i) {
+    const double drift_rad = std::fabs(env->sim().DriftDeg(i)) * M_PI / 180.0;
+    CHECK(drift_rad > 0.1);
+    want += -10.0 * (env->sim().in_intrusion(i) ? 1 : 0) + 0.2 * (0.5 - drift_rad);
+  }
+  CHECK(env->last_reward_terms().badea == Approx(want).margin(1e-9));
 }
 
 TEST_CASE("ComputeReward evaluates each coefficient independently") {

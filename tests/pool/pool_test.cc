@@ -1,5 +1,6 @@
 #include "server/pool/pool.h"
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
@@ -126,7 +127,8 @@ TEST_CASE("The episode an autoreset closes is the one that ended, metrics and al
   REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
   Rng rng(8);
   std::vector<float> actions(8 * 10 * 2);
-  std::map<uint32_t, EpisodeMetrics> ended;  // by env, the episode reported as it ended
+  std::map<uint32_t, EpisodeMetrics> ended;         // by env, the episode reported as it ended
+  std::map<uint32_t, std::vector<uint64_t>> seeds;  // by env, its episodes' scenario seeds
   int closed = 0;
   for (int step = 0; step < 3000 && closed < 16; ++step) {
     for (float& v : actions) v = static_cast<float>(rng.Uniform(-1, 1));
@@ -136,6 +138,7 @@ TEST_CASE("The episode an autoreset closes is the one that ended, metrics and al
         CHECK(e.metrics.steps > 0);
         CHECK(e.metrics.episode_return != 0.0);
         ended[e.env_id] = e.metrics;
+        seeds[e.env_id].push_back(e.metrics.seed);
         continue;
       }
       REQUIRE(ended.count(e.env_id) == 1);
@@ -146,6 +149,54 @@ TEST_CASE("The episode an autoreset closes is the one that ended, metrics and al
     }
   }
   CHECK(closed >= 16);
+  int envs_with_two = 0;
+  for (auto& [env, list] : seeds) {  // every autoreset starts a scenario of its own
+    std::sort(list.begin(), list.end());
+    CHECK(std::adjacent_find(list.begin(), list.end()) == list.end());
+    envs_with_two += list.size() >= 2;
+  }
+  CHECK(envs_with_two >= 4);
+}
+
+TEST_CASE("Resets without seeds follow each env's own sequence, whatever the ids asked") {
+  ThreadPool tp(1);
+  std::unique_ptr<Pool> whole, partial;
+  REQUIRE(Pool::Create(Config("PA", 5), 4, {}, 9, false, &whole).ok());
+  REQUIRE(Pool::Create(Config("PA", 5), 4, {}, 9, false, &partial).ok());
+  BatchResult r;
+  REQUIRE(whole->Reset({}, ResetSpec{}, &tp, &r).ok());
+  REQUIRE(partial->Reset({3, 1}, ResetSpec{}, &tp, &r).ok());
+  CHECK(partial->env(3).scenario().seed == whole->env(3).scenario().seed);
+  CHECK(partial->env(1).scenario().seed == whole->env(1).scenario().seed);
+  const uint64_t first = whole->env(0).scenario().seed;
+  REQUIRE(whole->Reset({0}, ResetSpec{}, &tp, &r).ok());
+  CHECK(whole->env(0).scenario().seed != first);  // the next of env 0's sequence
+  REQUIRE(partial->Reset({0}, ResetSpec{}, &tp, &r).ok());
+  CHECK(partial->env(0).scenario().seed == first);  // env 0's first, untouched until now
+}
+
+TEST_CASE("The state is each env's aircraft x, y, heading and presence, in request order") {
+  ThreadPool tp(1);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("PA", 4), 3, {}, 2, true, &pool).ok());
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
+  std::vector<float> turns(2 * 4, 0.3f);
+  for (int step = 0; step < 40; ++step) {
+    REQUIRE(pool->Step({2, 0}, turns.data(), turns.size(), &tp, &r).ok());
+    REQUIRE(r.state.size() == 2 * 4 * 4);
+    for (int b = 0; b < 2; ++b) {
+      const Simulator& sim = pool->env(r.env_ids[b]).sim();
+      for (int i = 0; i < 4; ++i) {
+        const double* s = &r.state[(b * 4 + i) * 4];
+        CHECK(s[0] == sim.x(i));
+        CHECK(s[1] == sim.y(i));
+        CHECK(s[2] == sim.heading_deg(i));
+        CHECK(s[3] == (sim.present(i) ? 1.0 : 0.0));
+        CHECK(r.present[b * 4 + i] == (sim.present(i) ? 1 : 0));
+      }
+    }
+  }
 }
 
 TEST_CASE("Pool calls are all-or-nothing") {
@@ -187,11 +238,15 @@ TEST_CASE("Pool calls are all-or-nothing") {
   SECTION("wrong action count") {
     CHECK_THAT(pool->Step({}, a.data(), 7, &tp, &r).message(), Catch::Contains("actions.size=7"));
   }
-  SECTION("reset with the wrong number of seeds") {
+  SECTION("reset with too few or too many seeds") {
     ResetSpec rs;
     rs.seeds = {1, 2};
-    const Status s = pool->Reset({}, rs, &tp, &r);
+    Status s = pool->Reset({}, rs, &tp, &r);
     CHECK_THAT(s.message(), Catch::Contains("seeds.size=2"));
+    CHECK(s.field() == "seeds.size");
+    rs.seeds = {1, 2, 3};
+    s = pool->Reset({0, 1}, rs, &tp, &r);
+    CHECK_THAT(s.message(), Catch::Contains("seeds.size=3"));
     CHECK(s.field() == "seeds.size");
   }
   SECTION("reset with seeds and a scenario set") {
