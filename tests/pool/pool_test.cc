@@ -128,7 +128,8 @@ TEST_CASE("The episode an autoreset closes is the one that ended, metrics and al
   Rng rng(8);
   std::vector<float> actions(8 * 10 * 2);
   std::map<uint32_t, EpisodeMetrics> ended;         // by env, the episode reported as it ended
-  std::map<uint32_t, std::vector<uint64_t>> seeds;  // by env, its episodes' scenario seeds
+  std::map<uint32_t, std::vector<uint64_t>> seeds;  // by env, the seeds of its episodes
+  for (uint32_t e = 0; e < 8; ++e) seeds[e].push_back(pool->env(e).scenario().seed);
   int closed = 0;
   for (int step = 0; step < 3000 && closed < 16; ++step) {
     for (float& v : actions) v = static_cast<float>(rng.Uniform(-1, 1));
@@ -138,13 +139,13 @@ TEST_CASE("The episode an autoreset closes is the one that ended, metrics and al
         CHECK(e.metrics.steps > 0);
         CHECK(e.metrics.episode_return != 0.0);
         ended[e.env_id] = e.metrics;
-        seeds[e.env_id].push_back(e.metrics.seed);
         continue;
       }
       REQUIRE(ended.count(e.env_id) == 1);
       INFO("env " << e.env_id << " at step " << step);
       CheckSameMetrics(e.metrics, ended[e.env_id]);
       ended.erase(e.env_id);
+      seeds[e.env_id].push_back(pool->env(e.env_id).scenario().seed);  // the one just started
       ++closed;
     }
   }
@@ -153,7 +154,7 @@ TEST_CASE("The episode an autoreset closes is the one that ended, metrics and al
   for (auto& [env, list] : seeds) {  // every autoreset starts a scenario of its own
     std::sort(list.begin(), list.end());
     CHECK(std::adjacent_find(list.begin(), list.end()) == list.end());
-    envs_with_two += list.size() >= 2;
+    envs_with_two += list.size() >= 3;
   }
   CHECK(envs_with_two >= 4);
 }
@@ -181,9 +182,10 @@ TEST_CASE("The state is each env's aircraft x, y, heading and presence, in reque
   REQUIRE(Pool::Create(Config("PA", 4), 3, {}, 2, true, &pool).ok());
   BatchResult r;
   REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
-  std::vector<float> turns(2 * 4, 0.3f);
-  for (int step = 0; step < 40; ++step) {
-    REQUIRE(pool->Step({2, 0}, turns.data(), turns.size(), &tp, &r).ok());
+  const std::vector<float> none(2 * 4, 0.0f);  // straight to the exits, so some leave
+  int absent_seen = 0;
+  for (int step = 0; step < 300; ++step) {
+    REQUIRE(pool->Step({2, 0}, none.data(), none.size(), &tp, &r).ok());
     REQUIRE(r.state.size() == 2 * 4 * 4);
     for (int b = 0; b < 2; ++b) {
       const Simulator& sim = pool->env(r.env_ids[b]).sim();
@@ -194,9 +196,11 @@ TEST_CASE("The state is each env's aircraft x, y, heading and presence, in reque
         CHECK(s[2] == sim.heading_deg(i));
         CHECK(s[3] == (sim.present(i) ? 1.0 : 0.0));
         CHECK(r.present[b * 4 + i] == (sim.present(i) ? 1 : 0));
+        absent_seen += !sim.present(i);
       }
     }
   }
+  CHECK(absent_seen > 0);  // the flags were seen both ways
 }
 
 TEST_CASE("Pool calls are all-or-nothing") {
