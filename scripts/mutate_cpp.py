@@ -33,7 +33,9 @@ ENV, FILTER, REWARD = "server/env/env.cc", "server/env/priority_filter.cc", "ser
 OBS, POOL = "server/env/observation.cc", "server/pool/pool.cc"
 THREADS = "server/pool/thread_pool.cc"
 
-# (file, [(exact text, replacement), ...], what the mutant does). Each text must occur once.
+# (file, [(exact text, replacement), ...], what the mutant does[, why it is equivalent]). Each
+# text must occur once. An equivalent mutant changes no behaviour a test could see; it stays in
+# the list with the reason, and out of the kill rate.
 MUTANTS = [
     # The simulator.
     (SIM, [("  const double r2 = config_.exit_radius_nm * config_.exit_radius_nm;\n",
@@ -110,7 +112,8 @@ MUTANTS = [
             "truncated_out[i] = active && episode_truncated;")],
      "an aircraft that exits at the time limit is truncated"),
     (ENV, [("terminated_out[i] = active && (individual ? exited_now : episode_terminated);",
-            "terminated_out[i] = active && exited_now;")], "global termination ignored"),
+            "terminated_out[i] = active && (individual ? exited_now : exited_now);")],
+     "global termination ignored"),
     (ENV, [("reward_out[i] = active ? reward : 0.0f;", "reward_out[i] = reward;")],
      "inactive agents get the reward"),
     (ENV, [("  for (int slot : last_executed_) ++metrics_.actions_per_aircraft[slot];\n", "")],
@@ -148,8 +151,9 @@ MUTANTS = [
     (REWARD, [("t.action_cost = c.action_cost * e.executed_turns;", "t.action_cost = 0;")],
      "no action cost"),
     # The observation.
-    (OBS, [("t_h = std::min(std::max(t_h, 0.0), cap_h);", "t_h = std::max(t_h, 0.0);")],
-     "time to CPA not capped"),
+    (OBS, [("t_h = std::min(std::max(t_h, 0.0), cap_h);",
+            "t_h = std::min(std::max(t_h, 0.0), 2 * cap_h);")],
+     "time to CPA capped at twice the cap"),
     (OBS, [("block[5] = static_cast<float>(std::sqrt(key[r]));",
             "block[5] = static_cast<float>(key[r]);")], "squared distance reported"),
     (OBS, [("block[1] = static_cast<float>(rx[r] * hc[r] - ry[r] * hs[r]);",
@@ -166,7 +170,9 @@ MUTANTS = [
             "    nb[1] = static_cast<float>(std::sqrt(dx * dx + dy * dy));")],
      "RE's look-ahead distance is the current one"),
     (OBS, [("    c[i] = at_exit ? 1.0 : raw_c;", "    c[i] = at_exit ? 0.0 : raw_c;")],
-     "drift at the exit reads cos 0"),
+     "drift at the exit reads cos 0",
+     "equivalent: only an aircraft on its exit point reads it, and one within the exit radius "
+     "is removed (and none may start there) before any observation"),
     # The pool.
     (POOL, [("        closed[b] = env.metrics();\n"
              "        env.ResetToScenario(scenarios_[b], view);",
@@ -278,20 +284,23 @@ def main():
     work.mkdir(parents=True, exist_ok=True)
     src = prepare(work)
     chosen = [m for m in MUTANTS if args.only in f"{m[0]} {m[2]}"]
-    counts = {"killed": 0, "survived": 0, "stillborn": 0}
+    counts = {"killed": 0, "survived": 0, "stillborn": 0, "equivalent": 0}
     caught_by_digest = 0
     start = time.monotonic()
-    for n, (path, edits, what) in enumerate(chosen, 1):
+    for n, (path, edits, what, *equivalent) in enumerate(chosen, 1):
         outcome, tests, digest = try_mutant(src, work / "build", path, edits)
+        if outcome == "survived" and equivalent:
+            outcome, tests = "equivalent", equivalent[0]
         counts[outcome] += 1
         caught_by_digest += outcome == "survived" and digest == "digest differs"
-        print(f"{n:3d} {outcome:9s} {path.split('/')[-1]:18s} {what} [{tests}; {digest}]",
+        print(f"{n:3d} {outcome:10s} {path.split('/')[-1]:18s} {what} [{tests}; {digest}]",
               flush=True)
     live = counts["killed"] + counts["survived"]
     rate = counts["killed"] / live if live else 0.0
     print(f"\n{counts['killed']} of {live} mutants killed by the fast C++ tests ({rate:.0%}); "
           f"{caught_by_digest} of the {counts['survived']} survivors caught by the reference "
-          f"digest; {counts['stillborn']} did not build; {time.monotonic() - start:.0f} s")
+          f"digest; {counts['equivalent']} equivalent, {counts['stillborn']} did not build; "
+          f"{time.monotonic() - start:.0f} s")
     return 0 if rate >= args.min_kill else 1
 
 
