@@ -15,7 +15,7 @@ from atcsim.learn.normalizer import ObsNormalizer
 from atcsim.learn.policy import Policy
 from atcsim.learn.replay import ReplayBuffer
 from atcsim.learn.rollout import run_scenarios, summarize
-from atcsim.learn.sac import SAC, SACConfig
+from atcsim.learn.sac import SAC, SACConfig, TwinCritic
 from atcsim.learn.trainer import TrainConfig, Trainer
 from conftest import BUILD
 
@@ -62,6 +62,42 @@ def test_sac_acts_in_bounds_and_fits_a_fixed_target():
     for _ in range(150):
         last = sac.update(*batch)["critic_loss"]
     assert last < 0.2 * first
+
+
+def test_the_twin_critic_is_two_mlps_and_can_hold_its_parameters_back():
+    critic = TwinCritic(5, 8, 2)
+    x = torch.randn(7, 5, requires_grad=True)
+    q = critic(x)
+    assert q.shape == (2, 7)
+    for k in range(2):  # each critic on its own, layer by layer
+        h = x
+        for i, (w, b) in enumerate(zip(critic.weights, critic.biases)):
+            h = h @ w[k] + b[k]
+            h = torch.relu(h) if i < len(critic.weights) - 1 else h
+        assert torch.allclose(q[k], h.squeeze(-1), atol=1e-6)
+    assert not torch.equal(q[0], q[1])  # two initialisations, not one copied
+    critic(x, detach_params=True).sum().backward()
+    assert all(p.grad is None for p in critic.parameters()) and x.grad is not None
+
+
+def test_sac_resumes_to_the_same_update_and_refuses_an_old_checkpoint():
+    config = SACConfig(hidden=16, layers=2)
+    rng = np.random.default_rng(3)
+    batch = (rng.normal(size=(32, 6)).astype(np.float32),
+             rng.uniform(-1, 1, (32, 2)).astype(np.float32), rng.normal(size=32).astype(np.float32),
+             rng.normal(size=(32, 6)).astype(np.float32), np.zeros(32, np.float32))
+    first = SAC(6, 2, config, seed=1)
+    for _ in range(3):
+        first.update(*batch)
+    second = SAC(6, 2, config, seed=2)
+    second.load_state_dict(first.state_dict())
+    torch.manual_seed(9)
+    want = first.update(*batch)
+    torch.manual_seed(9)
+    assert second.update(*batch) == want
+    old = {k: v for k, v in first.state_dict().items() if not k.startswith("critic")}
+    with pytest.raises(ValueError, match="before the twin critic"):
+        second.load_state_dict(old)
 
 
 def test_trainer_tiny_run_logs_validates_keeps_best_and_resumes(server, tmp_path):

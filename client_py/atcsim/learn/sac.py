@@ -49,16 +49,55 @@ class Actor(nn.Module):
         if deterministic:
             return torch.tanh(mean), None
         log_std = log_std.clamp(-20, 2)
-        normal = torch.distributions.Normal(mean, log_std.exp())
-        u = normal.rsample()
+        noise = torch.randn_like(mean)
+        u = mean + log_std.exp() * noise
         action = torch.tanh(u)
-        # Change of variables for tanh, in the numerically stable form.
-        log_prob = normal.log_prob(u).sum(-1) - (2 * (np.log(2) - u - F.softplus(-2 * u))).sum(-1)
+        # The Gaussian's log density written out (torch.distributions costs more than the
+        # arithmetic at these sizes), then the change of variables for tanh in its stable form.
+        log_prob = (-0.5 * noise.square() - log_std).sum(-1) - _HALF_LOG_2PI * self.act_dim
+        log_prob = log_prob - (2 * (_LOG_2 - u - F.softplus(-2 * u))).sum(-1)
         return action, log_prob
 
 
+# Python floats: a numpy scalar in a tensor expression costs a conversion each time.
+_HALF_LOG_2PI = 0.5 * float(np.log(2 * np.pi))
+_LOG_2 = float(np.log(2))
+
+
+class TwinCritic(nn.Module):
+    """SAC's two Q networks as one: each layer holds both critics' weights [2, in, out], so a
+    forward pass is one batched matrix multiply per layer for the pair. Each critic starts as
+    its own nn.Linear stack would."""
+
+    def __init__(self, inputs: int, hidden: int, layers: int):
+        super().__init__()
+        dims = [inputs] + [hidden] * layers + [1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for a, b in zip(dims[:-1], dims[1:]):
+            pair = [nn.Linear(a, b) for _ in range(2)]
+            self.weights.append(nn.Parameter(torch.stack([lin.weight.T for lin in pair])))
+            self.biases.append(nn.Parameter(torch.stack([lin.bias[None] for lin in pair])))
+
+    def forward(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
+        """Q values [2, batch] of inputs [batch, inputs]. With detach_params no gradient reaches
+        the critics' parameters (the actor's loss), only the inputs."""
+        h = x.expand(2, *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if detach_params:
+                w, b = w.detach(), b.detach()
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = h.relu_()  # in place: baddbmm's backward does not read its output
+        return h.squeeze(-1)
+
+
 class SAC:
-    """Actor, twin critics with targets, and a learned temperature."""
+    """Actor, twin critics with targets, and a learned temperature. One update is one backward
+    pass through the three losses and one fused AdamW step over all parameters: the actor's and
+    the temperature's losses use the critics and the temperature before the step, as the
+    critics' loss does."""
 
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig, seed: int = 0):
         torch.manual_seed(seed)
@@ -66,21 +105,15 @@ class SAC:
         self.obs_dim, self.act_dim = obs_dim, act_dim
         c = config
         self.actor = Actor(obs_dim, act_dim, c.hidden, c.layers)
-        self.q1 = mlp(obs_dim + act_dim, 1, c.hidden, c.layers)
-        self.q2 = mlp(obs_dim + act_dim, 1, c.hidden, c.layers)
-        self.q1_target = mlp(obs_dim + act_dim, 1, c.hidden, c.layers)
-        self.q2_target = mlp(obs_dim + act_dim, 1, c.hidden, c.layers)
-        self.q1_target.load_state_dict(self.q1.state_dict())
-        self.q2_target.load_state_dict(self.q2.state_dict())
-        for p in list(self.q1_target.parameters()) + list(self.q2_target.parameters()):
-            p.requires_grad_(False)
+        self.critic = TwinCritic(obs_dim + act_dim, c.hidden, c.layers)
+        self.critic_target = TwinCritic(obs_dim + act_dim, c.hidden, c.layers)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
         self.log_alpha = torch.tensor(np.log(c.init_alpha), dtype=torch.float32,
                                       requires_grad=True)
         self.target_entropy = -c.target_entropy_scale * act_dim
-        self.actor_opt = torch.optim.AdamW(self.actor.parameters(), lr=c.lr)
-        self.critic_opt = torch.optim.AdamW(list(self.q1.parameters()) +
-                                            list(self.q2.parameters()), lr=c.lr)
-        self.alpha_opt = torch.optim.AdamW([self.log_alpha], lr=c.lr)
+        params = [*self.actor.parameters(), *self.critic.parameters(), self.log_alpha]
+        self.optimizer = torch.optim.AdamW(params, lr=c.lr, fused=True)
         self.updates = 0
 
     @property
@@ -103,48 +136,35 @@ class SAC:
         c = self.config
         with torch.no_grad():
             next_act, next_logp = self.actor(next_obs)
-            x = torch.cat([next_obs, next_act], -1)
-            q_next = torch.min(self.q1_target(x), self.q2_target(x)).squeeze(-1)
+            q_next = self.critic_target(torch.cat([next_obs, next_act], -1)).amin(0)
             target = rew + c.gamma * (1 - done) * (q_next - alpha * next_logp)
-        x = torch.cat([obs, act], -1)
-        critic_loss = F.mse_loss(self.q1(x).squeeze(-1), target) + \
-            F.mse_loss(self.q2(x).squeeze(-1), target)
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
-
+        critic_loss = (self.critic(torch.cat([obs, act], -1)) - target).square().mean(1).sum()
         new_act, logp = self.actor(obs)
-        x = torch.cat([obs, new_act], -1)
-        q = torch.min(self.q1(x), self.q2(x)).squeeze(-1)
+        q = self.critic(torch.cat([obs, new_act], -1), detach_params=True).amin(0)
         actor_loss = (alpha * logp - q).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_opt.step()
-
         alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
-        self.alpha_opt.zero_grad(set_to_none=True)
-        alpha_loss.backward()
-        self.alpha_opt.step()
-
+        self.optimizer.zero_grad(set_to_none=True)
+        (critic_loss + actor_loss + alpha_loss).backward()
+        self.optimizer.step()
         with torch.no_grad():
-            for net, target_net in ((self.q1, self.q1_target), (self.q2, self.q2_target)):
-                for p, tp in zip(net.parameters(), target_net.parameters()):
-                    tp.mul_(1 - c.tau).add_(p, alpha=c.tau)
+            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
+                tp.lerp_(p, c.tau)
         self.updates += 1
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
                 "alpha": alpha.item()}
 
     def state_dict(self) -> dict:
         return {"config": asdict(self.config), "obs_dim": self.obs_dim, "act_dim": self.act_dim,
-                "actor": self.actor.state_dict(), "q1": self.q1.state_dict(),
-                "q2": self.q2.state_dict(), "q1_target": self.q1_target.state_dict(),
-                "q2_target": self.q2_target.state_dict(), "log_alpha": self.log_alpha.detach(),
-                "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-                "alpha_opt": self.alpha_opt.state_dict(), "updates": self.updates}
+                "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                "critic_target": self.critic_target.state_dict(),
+                "log_alpha": self.log_alpha.detach(), "optimizer": self.optimizer.state_dict(),
+                "updates": self.updates}
 
     def load_state_dict(self, s: dict) -> None:
-        for name in ("actor", "q1", "q2", "q1_target", "q2_target", "actor_opt", "critic_opt",
-                     "alpha_opt"):
+        if "critic" not in s:
+            raise ValueError("this checkpoint is from the learner before the twin critic and the "
+                             "single optimizer (its critics are q1 and q2); start a new run")
+        for name in ("actor", "critic", "critic_target", "optimizer"):
             getattr(self, name).load_state_dict(s[name])
         with torch.no_grad():
             self.log_alpha.copy_(s["log_alpha"])
