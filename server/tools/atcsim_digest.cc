@@ -201,8 +201,13 @@ int main(int argc, char** argv) {
   if (argc == 3 && !std::strcmp(argv[1], "--check")) {
     check_path = argv[2];
   } else if (argc > 1) {
+    const bool lone_check = argc == 2 && !std::strcmp(argv[1], "--check");
+    const char* bad = lone_check ? "--check needs a FILE" : argv[argc > 3 ? 3 : 1];
     std::fprintf(stderr,
-                 "atcsim-digest: unexpected arguments (usage: [--check FILE]; see --help)\n");
+                 lone_check ? "atcsim-digest: %s (see --help)\n"
+                            : "atcsim-digest: unexpected argument '%s' (usage: [--check FILE]; "
+                              "see --help)\n",
+                 bad);
     return 2;
   }
   return atcsim::Main(check_path);
