@@ -433,6 +433,26 @@ def caps_and_bad_configs_are_refused(session: Session) -> None:
     make({"env": "SA", "num_aircraft": 3}).reset()  # and a good one still works
 
 
+@check
+def server_policies_act_within_bounds_and_change_nothing(session: Session) -> None:
+    conn, a, b, zeros = twin_pools(session)
+    policies = list(hello(conn).policies)
+    for name in policies:
+        actions = a.policy_actions(name)
+        s = a.spec
+        require(actions.shape == (2, s.num_agents, s.action_dim) and actions.dtype == np.float32,
+                f"policy {name}: actions of shape {actions.shape} and {actions.dtype}, expected "
+                f"{(2, s.num_agents, s.action_dim)} float32")
+        require(bool(((actions >= s.action_low) & (actions <= s.action_high)).all()),
+                f"policy {name}: actions outside [{s.action_low}, {s.action_high}]")
+        require(np.array_equal(a.policy_actions(name, [1]), actions[1:]),
+                f"policy {name}: env 1's actions differ when asked for alone")
+    if policies:
+        expect_refusal(lambda: a.policy_actions(" no such policy "), "NOT_FOUND", "policy",
+                       "an unknown policy")
+    require_twins_agree(a, b, zeros, "policy request")
+
+
 @dataclass
 class Outcome:
     """One check's result."""

@@ -21,7 +21,7 @@ PROTOCOL_VERSION = 1
 # Below this, pyzmq's zero-copy send costs more than the copy it saves (its tracking machinery:
 # 45 vs 19 us for a 10 KB step request here), so small requests are copied.
 _ZERO_COPY_BYTES = 1 << 16
-_BODIES = ("hello", "make", "reset", "step", "close", "stats")
+_BODIES = ("hello", "make", "reset", "step", "close", "stats", "policy")
 _REPLY_SLOT_TAG = b"\x18"  # Request.reply_slot: field 3, varint
 
 

@@ -1,7 +1,9 @@
-"""python -m atcsim.evaluate: a saved model (or --policy none, the no-action baseline) on the
-test scenario sets, batched through vector_env, beside the no-action baseline.
+"""python -m atcsim.evaluate: a saved model (or --policy mvp, the Modified Voltage Potential
+resolver the server runs, or --policy none, the no-action baseline) on the test scenario sets,
+batched through vector_env, beside the no-action baseline.
 
     python -m atcsim.evaluate --model runs/sa/best/model_ep001230.pt --aircraft 10,15,20
+    python -m atcsim.evaluate --policy mvp --env SA --scenarios 100
     python -m atcsim.evaluate --policy none --env SA --scenarios 100
 """
 
@@ -81,8 +83,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m atcsim.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", help="a saved model (.pt)")
-    p.add_argument("--policy", choices=["model", "none"], default="model",
-                   help="none: the no-action baseline only")
+    p.add_argument("--policy", choices=["model", "mvp", "none"], default="model",
+                   help="mvp: the MVP conflict resolver, beside no action; none: no action only")
     p.add_argument("--env", default=None, help="env (default: the model's, else SA)")
     p.add_argument("--neighbours", type=int, default=None)
     p.add_argument("--termination", default=None)
@@ -102,12 +104,18 @@ def main(argv=None) -> int:
         from atcsim.learn.policy import Policy
         policy = Policy.load(a.model)
         env_config = policy.env_config_any_size()
+    elif a.model:
+        p.error(f"--model goes with --policy model, not {a.policy}")
+    elif a.policy == "mvp":
+        policy = "mvp"
     for key, value in (("env", a.env), ("num_neighbours", a.neighbours),
                        ("termination", a.termination)):
         if value is not None:
             env_config[key] = value
     counts = [int(x) for x in a.aircraft.split(",")]
-    result = evaluate(env_config, policy, counts, a.scenarios, a.endpoint, a.batch)
+    name = "mvp" if a.policy == "mvp" else "model"
+    result = evaluate(env_config, policy, counts, a.scenarios, a.endpoint, a.batch,
+                      policy_name=name)
     if a.csv:
         with open(a.csv, "w", newline="") as f:
             w = csv.DictWriter(f, CSV_COLUMNS)
@@ -117,7 +125,7 @@ def main(argv=None) -> int:
         with open(a.json, "w") as f:
             json.dump(result["table"], f, indent=1)
     print(f"test scenarios: {a.scenarios} per M, env {env_config}")
-    print(format_table(result))
+    print(format_table(result, name))
     return 0
 
 

@@ -575,6 +575,16 @@ class RemotePool:
                 return self.wait(request_id)
         return self.wait(self.step_async(actions, env_ids))
 
+    def policy_actions(self, policy: str, env_ids: Optional[Sequence[int]] = None) -> np.ndarray:
+        """The joint actions [B, A, action_dim] that a policy the server runs (one of the
+        hello's ``policies``, e.g. "mvp") takes now in ``env_ids`` (None: every env); each must
+        have an episode in progress. Step them as any actions."""
+        request = pb.PolicyRequest(pool_id=self.pool_id, policy=policy)
+        if env_ids is not None:
+            request.env_ids.extend(int(i) for i in env_ids)
+        body = self.connection.call("policy", request)
+        return tensor_to_numpy(body.actions).copy()
+
     def close(self, timeout_s: float = 5.0) -> None:
         """Frees the pool on the server (idempotent). A short timeout: a server that is gone
         must not stall the learner's shutdown (its idle timeout reclaims the pool anyway)."""

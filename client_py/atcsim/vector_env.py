@@ -62,6 +62,11 @@ class AtcsimVectorEnv:
         """A joint action [E, A, action_dim] that executes nothing."""
         return np.tile(self.spec.no_action(), (num_envs or self.num_envs, self.num_agents, 1))
 
+    def policy_actions(self, policy: str, env_ids: Optional[Sequence[int]] = None) -> np.ndarray:
+        """The joint actions [E, A, action_dim] a server-side policy ("mvp": the Modified
+        Voltage Potential resolver) takes now in ``env_ids`` (None: every env)."""
+        return self._pool.policy_actions(policy, env_ids)
+
     @staticmethod
     def _info(batch: Batch) -> Dict[str, Any]:
         return {"active": batch.active, "present": batch.present, "autoreset": batch.autoreset,

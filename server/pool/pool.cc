@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "server/core/rng.h"
+#include "server/env/mvp.h"
 
 namespace atcsim {
 namespace {
@@ -225,6 +226,36 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   for (size_t b = 0; b < n; ++b) {
     if (out->autoreset[b]) out->episodes.push_back({ids[b], true, closed[b]});
     if (finished[b]) out->episodes.push_back({ids[b], false, envs_[ids[b]]->metrics()});
+  }
+  return Status::Ok();
+}
+
+const std::vector<std::string>& PolicyNames() {
+  static const std::vector<std::string> kNames = {"mvp"};
+  return kNames;
+}
+
+Status Pool::PolicyActions(const std::vector<uint32_t>& env_ids, const std::string& policy,
+                           std::vector<float>* out) const {
+  if (policy != "mvp") {
+    return FieldError(StatusCode::kNotFound, "policy", policy, "unknown policy; known: mvp");
+  }
+  std::vector<uint32_t> ids;
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
+  for (size_t b = 0; b < ids.size(); ++b) {
+    const Env& env = *envs_[ids[b]];
+    if (!env.started() || env.episode_over()) {
+      return Status(StatusCode::kFailedPrecondition,
+                    "env " + std::to_string(ids[b]) +
+                        (env.started() ? "'s episode has ended" : " has not been reset"),
+                    env_ids.empty() ? "" : "env_ids[" + std::to_string(b) + "]");
+    }
+  }
+  const size_t per_env = static_cast<size_t>(spec().num_agents) * spec().action_dim;
+  out->resize(ids.size() * per_env);
+  const MvpConfig config;
+  for (size_t b = 0; b < ids.size(); ++b) {
+    MvpJointAction(*envs_[ids[b]], config, out->data() + b * per_env);
   }
   return Status::Ok();
 }

@@ -51,6 +51,9 @@ struct ResetSpec {
   std::vector<uint64_t> scenario_indices;  // one per env id
 };
 
+// The policies the server runs itself (Pool::PolicyActions): "mvp".
+const std::vector<std::string>& PolicyNames();
+
 // A batch of identical envs.
 class Pool {
  public:
@@ -78,6 +81,11 @@ class Pool {
   // the action count and every value are checked before any env moves.
   Status Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
               ThreadPool* threads, BatchResult* out);
+
+  // Writes the joint actions [B, A, action_dim] the named server-side policy (PolicyNames())
+  // takes now in the given envs (empty: all). Every env must have an episode in progress.
+  Status PolicyActions(const std::vector<uint32_t>& env_ids, const std::string& policy,
+                       std::vector<float>* out) const;
 
  private:
   Pool(std::vector<std::unique_ptr<Env>> envs, std::vector<uint64_t> next_seeds, bool with_state);

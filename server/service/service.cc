@@ -380,10 +380,11 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
       out->set_protocol_version(kProtocolVersion);
       out->set_server_version(kServerVersion);
       for (const char* c : {"autoreset", "scenario_sets", "state", "params", "tensor_frames",
-                            "packed_tensors", "shared_memory"}) {
+                            "packed_tensors", "shared_memory", "policies"}) {
         out->add_capabilities(c);
       }
       for (const std::string& name : EnvNames()) out->add_env_names(name);
+      for (const std::string& name : PolicyNames()) out->add_policies(name);
       out->set_max_envs_per_pool(options_.max_envs_per_pool);
       out->set_max_aircraft(options_.max_aircraft);
       out->set_max_request_bytes(options_.max_request_bytes);
@@ -431,12 +432,29 @@ Status Service::Dispatch(const std::string& client, const v1::Request& request, 
     case v1::Request::kStats:
       FillStats(response->mutable_stats(), now_s);
       return Status::Ok();
+    case v1::Request::kPolicy: {
+      const v1::PolicyRequest& req = request.policy();
+      PoolEntry* entry;
+      ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
+      entry->last_used_s = now_s;
+      const std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+      std::vector<float>& actions = actions_;
+      ATCSIM_RETURN_IF_ERROR(entry->pool->PolicyActions(ids, req.policy(), &actions));
+      const EnvSpec& spec = entry->pool->spec();
+      v1::Tensor* tensor = response->mutable_policy()->mutable_actions();
+      tensor->set_dtype(v1::FLOAT32);
+      tensor->add_shape(ids.empty() ? entry->pool->num_envs() : ids.size());
+      tensor->add_shape(spec.num_agents);
+      tensor->add_shape(spec.action_dim);
+      tensor->set_data(actions.data(), actions.size() * sizeof(float));
+      return Status::Ok();
+    }
     case v1::Request::BODY_NOT_SET:
       break;
   }
   return Status(StatusCode::kProtocol,
                 "the request has no body (hello, make, reset, step, "
-                "close or stats)");
+                "close, stats or policy)");
 }
 
 Status Service::Step(const std::string& client, uint64_t pool_id,

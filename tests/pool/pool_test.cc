@@ -7,6 +7,7 @@
 #include <map>
 
 #include "server/core/rng.h"
+#include "server/env/mvp.h"
 #include "server/tools/run_episode.h"
 
 namespace atcsim {
@@ -201,6 +202,36 @@ TEST_CASE("The state is each env's aircraft x, y, heading and presence, in reque
     }
   }
   CHECK(absent_seen > 0);  // the flags were seen both ways
+}
+
+TEST_CASE("PolicyActions gives each named env's MVP joint action, in request order") {
+  ThreadPool tp(1);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("SA", 12), 3, {}, 4, false, &pool).ok());
+  std::vector<float> actions;
+  const Status not_reset = pool->PolicyActions({1}, "mvp", &actions);
+  CHECK(not_reset.message() == "env 1 has not been reset");
+  CHECK(not_reset.field() == "env_ids[0]");
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
+  CHECK(pool->PolicyActions({}, "none", &actions).code() == StatusCode::kNotFound);
+  CHECK(pool->PolicyActions({0, 3}, "mvp", &actions).code() == StatusCode::kNotFound);
+  bool acted = false;
+  for (int step = 0; step < 400 && !acted; ++step) {
+    REQUIRE(pool->PolicyActions({2, 0}, "mvp", &actions).ok());
+    REQUIRE(actions.size() == 2 * 12 * 2);
+    for (int b = 0; b < 2; ++b) {
+      std::vector<float> want(12 * 2);
+      MvpJointAction(pool->env(b == 0 ? 2 : 0), MvpConfig{}, want.data());
+      CHECK(std::equal(want.begin(), want.end(), actions.begin() + b * 12 * 2));
+      for (int i = 0; i < 12; ++i) acted |= want[2 * i] >= 0;
+    }
+    const std::vector<float> none = NoActionJoint(pool->spec());
+    std::vector<float> all;
+    for (int e = 0; e < 3; ++e) all.insert(all.end(), none.begin(), none.end());
+    REQUIRE(pool->Step({}, all.data(), all.size(), &tp, &r).ok());
+  }
+  CHECK(acted);  // some conflict came up, so the comparison saw turns
 }
 
 TEST_CASE("Pool calls are all-or-nothing") {

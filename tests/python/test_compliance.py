@@ -6,6 +6,7 @@ import subprocess
 import sys
 import threading
 
+import numpy as np
 import pytest
 import zmq
 
@@ -130,6 +131,14 @@ def episodes_dropped(response):
         del response.step.episodes[:]
 
 
+def policy_actions_out_of_bounds(response):
+    """The first action of every policy reply set to 2, past the bound of 1."""
+    if response.HasField("policy"):
+        data = bytearray(response.policy.actions.data)
+        data[:4] = np.float32(2.0).tobytes()
+        response.policy.actions.data = bytes(data)
+
+
 def fields_dropped(response):
     response.status.field = ""
 
@@ -152,6 +161,7 @@ BROKEN = [
     ("pools_belong_to_their_client_and_close", refusals_as_ok),
     ("finished_episodes_autoreset_on_the_next_step", episodes_dropped),
     ("caps_and_bad_configs_are_refused", fields_dropped),
+    ("server_policies_act_within_bounds_and_change_nothing", policy_actions_out_of_bounds),
 ]
 
 

@@ -127,6 +127,54 @@ TEST_CASE("Make, reset, step and close a pool") {
   CHECK(Call(&service, close).status().code() == v1::NOT_FOUND);
 }
 
+TEST_CASE("A policy request returns the server-side policy's actions and changes nothing") {
+  Service service(ServiceOptions{});
+  v1::Request hello = NewRequest();
+  hello.mutable_hello();
+  const v1::Response hi = Call(&service, hello);
+  REQUIRE(hi.hello().policies_size() == 1);
+  CHECK(hi.hello().policies(0) == "mvp");
+  CHECK(Advertises(&service, "policies"));
+  const uint64_t pool = Call(&service, MakeRequest("SA", 6, 3)).make().pool_id();
+  v1::Request policy = NewRequest();
+  policy.mutable_policy()->set_pool_id(pool);
+  policy.mutable_policy()->set_policy("mvp");
+  v1::Response refused = Call(&service, policy);
+  CHECK(refused.status().code() == v1::FAILED_PRECONDITION);
+  CHECK(refused.status().message() == "env 0 has not been reset");
+  v1::Request reset = NewRequest();
+  reset.mutable_reset()->set_pool_id(pool);
+  for (uint64_t seed : {4, 5, 6}) reset.mutable_reset()->add_seeds(seed);
+  const v1::Response before = Call(&service, reset);
+  policy.mutable_policy()->add_env_ids(2);
+  policy.mutable_policy()->add_env_ids(0);
+  const v1::Response got = Call(&service, policy);
+  REQUIRE(got.status().code() == v1::OK);
+  const v1::Tensor& actions = got.policy().actions();
+  CHECK(actions.dtype() == v1::FLOAT32);
+  REQUIRE(actions.shape_size() == 3);
+  CHECK(actions.shape(0) == 2);
+  CHECK(actions.shape(1) == 6);
+  CHECK(actions.shape(2) == 2);
+  CHECK(actions.data().size() == 2 * 6 * 2 * sizeof(float));
+  policy.mutable_policy()->set_policy("bluesky");
+  const v1::Response unknown = Call(&service, policy);
+  CHECK(unknown.status().code() == v1::NOT_FOUND);
+  CHECK(unknown.status().field() == "policy");
+  CHECK(unknown.status().message() == "policy=bluesky: unknown policy; known: mvp");
+  policy.mutable_policy()->set_policy("mvp");
+  policy.mutable_policy()->set_pool_id(pool + 7);
+  CHECK(Call(&service, policy).status().code() == v1::NOT_FOUND);
+  // Nothing stepped: a step after it is the step after the reset.
+  v1::Request step = NewRequest();
+  step.mutable_step()->set_pool_id(pool);
+  SetActions(step.mutable_step()->mutable_actions(), 3, 6, 2, -1.0f);
+  const std::string after_policy = Call(&service, step).step().obs().data();
+  Call(&service, reset);
+  CHECK(Call(&service, step).step().obs().data() == after_policy);
+  CHECK(before.status().code() == v1::OK);
+}
+
 TEST_CASE("Over the unsent-reply cap, steps and resets are refused and change nothing") {
   ServiceOptions options;
   options.max_unsent_reply_bytes = 1000;
@@ -767,6 +815,10 @@ std::vector<std::string> SeedRequests(uint64_t pool) {
   requests.back().mutable_step()->set_pool_id(pool);
   requests.back().mutable_step()->add_env_ids(1);
   SetActions(requests.back().mutable_step()->mutable_actions(), 1, 5, 2, 0.5f);
+  requests.push_back(NewRequest());
+  requests.back().mutable_policy()->set_pool_id(pool);
+  requests.back().mutable_policy()->set_policy("mvp");
+  requests.back().mutable_policy()->add_env_ids(1);
   std::vector<std::string> bytes;
   for (const v1::Request& r : requests) bytes.push_back(r.SerializeAsString());
   return bytes;

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
-PolicyFn = Optional[Callable[[np.ndarray], np.ndarray]]
+# A learned policy (raw observations of active agents -> their actions), the name of a policy the
+# server runs ("mvp"), or None for no action.
+PolicyFn = Optional[Union[Callable[[np.ndarray], np.ndarray], str]]
 
 
 def run_scenarios(venv, policy: PolicyFn, scenario_set: str, indices: Sequence[int],
                   on_step: Optional[Callable] = None,
                   on_reset: Optional[Callable] = None) -> List[Dict]:
     """Plays scenarios ``indices`` of ``scenario_set`` to the end, ``venv.num_envs`` at a time,
-    with ``policy`` (raw observations of active agents [n, obs_dim] -> actions [n, action_dim])
-    or no action when ``policy`` is None. Returns each episode's metrics, in ``indices`` order,
+    with ``policy`` (raw observations of active agents [n, obs_dim] -> actions [n, action_dim];
+    or a server-side policy's name, e.g. "mvp") or no action when ``policy`` is None. Returns each episode's metrics, in ``indices`` order,
     with ``scenario_index`` added. ``on_reset(env_ids, obs, info)`` and
     ``on_step(env_ids, obs, actions, info)`` see every reset and step."""
     results: Dict[int, Dict] = {}
@@ -29,9 +31,12 @@ def run_scenarios(venv, policy: PolicyFn, scenario_set: str, indices: Sequence[i
         active = info["active"]
         live = list(ids)
         while live:
-            actions = venv.no_action(len(live))
-            if policy is not None and active.any():
-                actions[active] = policy(obs[active])
+            if isinstance(policy, str):
+                actions = venv.policy_actions(policy, env_ids=live)
+            else:
+                actions = venv.no_action(len(live))
+                if policy is not None and active.any():
+                    actions[active] = policy(obs[active])
             obs, _, _, _, info = venv.step(actions, env_ids=live)
             if on_step is not None:
                 on_step(live, obs, actions, info)
