@@ -63,11 +63,12 @@ def evaluate(env_config: Dict, policy, counts: Sequence[int], scenarios: int,
 
 
 def format_table(result: Dict, policy_name: str = "model") -> str:
-    """A Markdown table of mean ± std per aircraft count, policy beside the baseline."""
+    """A Markdown table of mean ± std per aircraft count: the policy, then MVP where the result
+    has it, then the baseline."""
     out = ["| M | policy | intrusions | actions / aircraft | distance overhead | exited |",
            "|---|---|---|---|---|---|"]
     for line in result["table"]:
-        for name in (policy_name, "none"):
+        for name in dict.fromkeys((policy_name, "mvp", "none")):
             if name not in line:
                 continue
             s = line[name]

@@ -1,6 +1,6 @@
 """python -m atcsim.report: the main job. Starts a server on loopback, trains SA (M = 15, N = 4,
 individual termination) for a wall-clock budget, evaluates the best validated model on test
-scenarios of M = 10, 15 and 20 against the no-action baseline, and writes report.md with the
+scenarios of M = 10, 15 and 20 beside the MVP resolver and no action, and writes report.md with the
 table, the training curves and a scenario picture.
 
     python -m atcsim.report --minutes 12 --scenarios 100 --out report
@@ -48,6 +48,10 @@ def main(argv=None) -> int:
         policy = Policy.load(best)
         env_config = policy.env_config_any_size()
         result = evaluate(env_config, policy, [10, 15, 20], a.scenarios, server.endpoint)
+        mvp = evaluate(env_config, "mvp", [10, 15, 20], a.scenarios, server.endpoint,
+                       baseline=False, policy_name="mvp")
+        for line, mvp_line in zip(result["table"], mvp["table"]):
+            line["mvp"] = mvp_line["mvp"]
         with open(os.path.join(a.out, "evaluation.json"), "w") as f:
             json.dump(result["table"], f, indent=1)
         training_curves({"SA M=15 N=4": run_dir}, os.path.join(a.out, "training_curves.png"))
@@ -71,7 +75,8 @@ updates at {summary['ms_per_update']:.1f} ms each, torch {summary['torch']} with
 {summary['torch_threads']} threads; {100 * summary['share_stepping_envs']:.1f}% of the wall time
 stepping environments, {100 * summary['share_updating']:.1f}% updating). Evaluated the best
 validated model ({os.path.basename(best)}) on the first {a.scenarios} `test` scenarios of each
-size, beside the no-action baseline on the same scenarios. Total time {elapsed / 60:.1f} min.
+size, beside the MVP conflict resolver (the classical yardstick, run by the server) and the
+no-action baseline on the same scenarios. Total time {elapsed / 60:.1f} min.
 
 {format_table(result)}
 

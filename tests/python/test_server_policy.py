@@ -58,3 +58,17 @@ def test_evaluate_with_mvp_gives_what_the_cpp_tool_gives(server, name):
     assert ours["distance_overhead"] == pytest.approx(
         np.mean([float(r["distance_overhead"]) for r in rows]))
     assert ours["actions_per_aircraft"] > 0
+
+
+def test_the_table_shows_a_policy_then_mvp_then_no_action(server):
+    from atcsim.evaluate import format_table
+
+    result = evaluate({"env": "SA"}, None, [10], 3, server.endpoint, batch=3)
+    mvp = evaluate({"env": "SA"}, "mvp", [10], 3, server.endpoint, batch=3, baseline=False,
+                   policy_name="mvp")
+    result["table"][0]["mvp"] = mvp["table"][0]["mvp"]
+    result["table"][0]["model"] = mvp["table"][0]["mvp"]
+    rows = [line.split("|")[2].strip() for line in format_table(result).splitlines()[2:]]
+    assert rows == ["model", "mvp", "no action"]
+    assert [line.split("|")[2].strip() for line in format_table(result, "mvp").splitlines()[2:]] \
+        == ["mvp", "no action"]
