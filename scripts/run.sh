@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job: set up and build everything, then train SA (M = 15, N = 4, individual termination)
-# against a server on loopback, evaluate it on 100 test scenarios of each size beside the
-# no-action baseline, and write report/report.md with the table and pictures.
+# against a server on loopback, evaluate it on 100 test scenarios of each size beside the MVP
+# resolver and the no-action baseline, and write report/report.md with the table and pictures.
 #   ATCSIM_TRAIN_MINUTES  training budget in minutes (default 12)
 #   ATCSIM_SCENARIOS      test scenarios per aircraft count (default 100)
 #   ATCSIM_TRAIN_ARGS     training arguments (default: the tuned short-budget settings below)
