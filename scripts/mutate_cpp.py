@@ -31,7 +31,7 @@ TARGETS = [
 SIM, SCEN = "server/core/simulator.cc", "server/core/scenario.cc"
 ENV, FILTER, REWARD = "server/env/env.cc", "server/env/priority_filter.cc", "server/env/reward.cc"
 OBS, POOL = "server/env/observation.cc", "server/pool/pool.cc"
-THREADS = "server/pool/thread_pool.cc"
+THREADS, MVP = "server/pool/thread_pool.cc", "server/env/mvp.cc"
 
 # (file, [(exact text, replacement), ...], what the mutant does[, why it is equivalent]). Each
 # text must occur once. An equivalent mutant changes no behaviour a test could see; it stays in
@@ -173,6 +173,18 @@ MUTANTS = [
      "drift at the exit reads cos 0",
      "equivalent: only an aircraft on its exit point reads it, and one within the exit radius "
      "is removed (and none may start there) before any observation"),
+    # The MVP resolver.
+    (MVP, [("*dvx -= push_nm * cx / (t * dcpa);", "*dvx += push_nm * cx / (t * dcpa);"),
+           ("*dvy -= push_nm * cy / (t * dcpa);", "*dvy += push_nm * cy / (t * dcpa);")],
+     "MVP steers toward the intruder"),
+    (MVP, [("if (!inside && !(tcpa > 0 && tcpa < lookahead_h && dcpa < zone_nm)) continue;",
+            "if (!inside && !(tcpa > 0 && tcpa < 10 * lookahead_h && dcpa < zone_nm)) continue;")],
+     "MVP looks ten times as far ahead"),
+    (MVP, [("step_h, nullptr, nullptr,\n                     nullptr)) {",
+            "step_h, nullptr, nullptr,\n                     nullptr) || true) {")],
+     "MVP turns back to the exit without checking the course"),
+    (MVP, [("      priority = 0.5 + 0.5 * (1 - earliest_h / lookahead_h);",
+            "      priority = 0.2;")], "MVP's resolutions lose the filter to turns back"),
     # The pool.
     (POOL, [("        closed[b] = env.metrics();\n"
              "        env.ResetToScenario(scenarios_[b], view);",

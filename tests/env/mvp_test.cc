@@ -1,6 +1,7 @@
 #include "server/env/mvp.h"
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <vector>
 
 #include "server/tools/run_episode.h"
@@ -93,6 +94,83 @@ TEST_CASE("MVP turns within the env's limit and writes the no-action values for 
       if (!env->sim().present(i)) CHECK(actions[i] == 0.0f);
     }
     env->Step(actions.data(), b.view());
+  }
+}
+
+// From the definition: whether aircraft i flying (vx, vy) kt would lose `zone_nm` of separation
+// with a present aircraft within `lookahead_s`, or has already.
+bool ConflictReference(const Simulator& sim, int i, double vx, double vy, double zone_nm,
+                       double lookahead_s) {
+  for (int j : sim.present_list()) {
+    if (j == i) continue;
+    const double rx = sim.x(j) - sim.x(i), ry = sim.y(j) - sim.y(i);
+    const double ux = sim.vx_kt(j) - vx, uy = sim.vy_kt(j) - vy;
+    if (std::hypot(rx, ry) < zone_nm) return true;
+    const double u2 = ux * ux + uy * uy;
+    if (u2 == 0) continue;
+    const double t_h = -(rx * ux + ry * uy) / u2;
+    if (t_h > 0 && t_h * 3600 < lookahead_s && std::hypot(rx + ux * t_h, ry + uy * t_h) < zone_nm) {
+      return true;
+    }
+  }
+  return false;
+}
+
+TEST_CASE("MVP turns back toward the exit only on a clear course, and resolutions come first") {
+  const MvpConfig mvp;
+  const double zone = 5.0 * mvp.margin;
+  for (const std::string& name : {std::string("PA"), std::string("SA")}) {
+    INFO(name);
+    std::unique_ptr<Env> env = MakeEnv(name, 15);
+    const int dim = env->spec().action_dim;
+    OwnedBuffers b(env->spec());
+    int turned_back = 0, held_back = 0, resolving_steps = 0;
+    for (uint64_t k = 0; k < 6; ++k) {
+      uint64_t seed;
+      REQUIRE(ScenarioSeed(ScenarioSet::kTest, 15, k, &seed).ok());
+      REQUIRE(env->Reset(seed, b.view()).ok());
+      std::vector<float> actions(15 * dim);
+      while (!env->episode_over()) {
+        const Simulator& sim = env->sim();
+        MvpJointAction(*env, mvp, actions.data());
+        int best = -1;
+        bool any_resolution = false;
+        for (int i : sim.present_list()) {
+          const float turn = actions[i * dim + dim - 1];
+          const bool conflict = ConflictReference(sim, i, sim.vx_kt(i), sim.vy_kt(i),
+                                                  zone * (1 - 1e-9), mvp.lookahead_s);
+          any_resolution |= conflict && turn != 0;
+          if (dim == 2 && actions[i * dim] >= 0 &&
+              (best < 0 || actions[i * dim] > actions[best * dim])) {
+            best = i;
+          }
+          const double dx = sim.exit_x(i) - sim.x(i), dy = sim.exit_y(i) - sim.y(i);
+          const double h = std::atan2(dx, dy), v = sim.speed_kt(i);
+          const bool direct_clear = !ConflictReference(sim, i, v * std::sin(h), v * std::cos(h),
+                                                       zone * (1 + 1e-9), mvp.lookahead_s);
+          if (!ConflictReference(sim, i, sim.vx_kt(i), sim.vy_kt(i), zone * (1 + 1e-9),
+                                 mvp.lookahead_s) &&
+              std::fabs(sim.DriftDeg(i)) > mvp.min_turn_deg + 1e-6) {
+            if (turn != 0) {
+              CHECK(direct_clear);
+              ++turned_back;
+            } else if (!direct_clear) {
+              ++held_back;
+            }
+          }
+        }
+        if (dim == 2 && any_resolution) {
+          ++resolving_steps;
+          REQUIRE(best >= 0);  // the filter's choice is an aircraft in conflict
+          CHECK(ConflictReference(sim, best, sim.vx_kt(best), sim.vy_kt(best), zone * (1 + 1e-9),
+                                  mvp.lookahead_s));
+        }
+        env->Step(actions.data(), b.view());
+      }
+    }
+    CHECK(turned_back > 0);  // both branches were seen
+    CHECK(held_back > 0);
+    if (name == "SA") CHECK(resolving_steps > 0);
   }
 }
 
