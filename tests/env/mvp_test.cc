@@ -4,26 +4,13 @@
 #include <cmath>
 #include <vector>
 
-#include "server/tools/run_episode.h"
+#include "tests/env/env_test_util.h"
 
 namespace atcsim {
 namespace {
 
-std::unique_ptr<Env> MakeEnv(const std::string& name, int aircraft) {
-  EnvConfig c;
-  REQUIRE(MakeEnvConfig(name, &c).ok());
-  c.scenario.num_aircraft = aircraft;
-  std::unique_ptr<Env> env;
-  REQUIRE(Env::Create(c, &env).ok());
-  return env;
-}
-
-Scenario TwoAircraft(AircraftStart a, AircraftStart b) {
-  Scenario s;
-  s.sector_size_nm = 200;
-  s.aircraft = {a, b};
-  return s;
-}
+using testing::Crafted;
+using testing::MakeEnv;
 
 // Runs the episode from the env's state under MVP (or no action) and returns its metrics.
 EpisodeMetrics Run(Env* env, bool mvp, int* max_turns_in_a_step = nullptr) {
@@ -41,7 +28,7 @@ EpisodeMetrics Run(Env* env, bool mvp, int* max_turns_in_a_step = nullptr) {
 }
 
 // A head-on pair on one line, 100 NM apart, each exiting behind the other.
-const Scenario kHeadOn = TwoAircraft({50, 100, 200, 100, 450}, {150, 100, 0, 100, 450});
+const Scenario kHeadOn = Crafted({{50, 100, 200, 100, 450}, {150, 100, 0, 100, 450}});
 
 TEST_CASE("MVP separates a head-on pair in every env") {
   for (const std::string& name : EnvNames()) {
@@ -64,8 +51,8 @@ TEST_CASE("MVP separates a head-on pair in every env") {
 
 TEST_CASE("MVP leaves alone a pair that never meets") {
   // Parallel tracks 40 NM apart, and a pair whose tracks cross far apart in time.
-  for (const Scenario& s : {TwoAircraft({50, 20, 50, 200, 450}, {90, 20, 90, 200, 450}),
-                            TwoAircraft({20, 100, 200, 100, 450}, {150, 10, 150, 200, 400})}) {
+  for (const Scenario& s : {Crafted({{50, 20, 50, 200, 450}, {90, 20, 90, 200, 450}}),
+                            Crafted({{20, 100, 200, 100, 450}, {150, 10, 150, 200, 400}})}) {
     for (const std::string& name : EnvNames()) {
       INFO(name);
       std::unique_ptr<Env> env = MakeEnv(name, 2);

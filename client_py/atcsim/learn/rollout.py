@@ -16,7 +16,8 @@ def run_scenarios(venv, policy: PolicyFn, scenario_set: str, indices: Sequence[i
                   on_reset: Optional[Callable] = None) -> List[Dict]:
     """Plays scenarios ``indices`` of ``scenario_set`` to the end, ``venv.num_envs`` at a time,
     with ``policy`` (raw observations of active agents [n, obs_dim] -> actions [n, action_dim];
-    or a server-side policy's name, e.g. "mvp") or no action when ``policy`` is None. Returns each episode's metrics, in ``indices`` order,
+    or a server-side policy's name, e.g. "mvp") or no action when ``policy`` is None. Returns
+    each episode's metrics, in ``indices`` order,
     with ``scenario_index`` added. ``on_reset(env_ids, obs, info)`` and
     ``on_step(env_ids, obs, actions, info)`` see every reset and step."""
     results: Dict[int, Dict] = {}
