@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "server/env/env.h"
+#include "server/env/floor.h"
 #include "server/env/mvp.h"
 #include "server/tools/flags.h"
 #include "server/tools/run_episode.h"
@@ -60,6 +61,9 @@ int Main(int argc, char** argv) {
                "MVP: the protected zone is the separation minimum times this");
   flags.Define("mvp-min-turn-deg", std::to_string(mvp_defaults.min_turn_deg),
                "MVP: smaller heading changes are not instructed");
+  flags.Define("floor", "false",
+               "true: also count the pairs that conflict with no action and, of them, those no "
+               "tried manoeuvre separates (the floor of unavoidable intrusions)");
   flags.Define("set", "test", "scenario set: train, validation or test");
   flags.Define("aircraft", "10,15,20", "comma-separated aircraft counts M");
   flags.Define("scenarios", "1000", "scenarios per aircraft count (at most the set size)");
@@ -76,6 +80,10 @@ int Main(int argc, char** argv) {
     return Fail(InvalidField("--policy", policy, "must be none or mvp"));
   }
   const bool mvp = policy == "mvp";
+  if (flags.Get("floor") != "true" && flags.Get("floor") != "false") {
+    return Fail(InvalidField("--floor", flags.Get("floor"), "must be true or false"));
+  }
+  const bool floor = flags.Get("floor") == "true";
   MvpConfig mvp_config;
   if (!(s = flags.GetDouble("mvp-lookahead-s", &mvp_config.lookahead_s)).ok() ||
       !(s = flags.GetDouble("mvp-margin", &mvp_config.margin)).ok() ||
@@ -135,6 +143,7 @@ int Main(int argc, char** argv) {
               flags.Get("set").c_str(), scenarios);
   std::printf("%4s %22s %18s %22s %10s %8s\n", "M", "intrusions (mean±sd)", "actions/aircraft",
               "distance overhead", "exited", "steps");
+  std::string floor_table;
   for (long long count : counts) {
     EnvConfig config = base;
     config.scenario.num_aircraft = static_cast<int>(count);
@@ -142,12 +151,21 @@ int Main(int argc, char** argv) {
     if (!(s = Env::Create(config, &env)).ok()) return Fail(s);
     OwnedBuffers buffers(env->spec());
     Moments intrusions, actions, overhead, exited, steps;
+    Moments conflicting, conflicting_intrusions, unresolved, unresolved_intrusions;
     for (long long k = 0; k < scenarios; ++k) {
       uint64_t seed;
       if (!(s = ScenarioSeed(set, config.scenario.num_aircraft, k, &seed)).ok()) return Fail(s);
       if (!(s = env->Reset(seed, buffers.view())).ok()) return Fail(s);
       if (k == 0 && count == counts.front() && !flags.Get("export").empty()) {
         std::ofstream(flags.Get("export")) << ScenarioToJson(env->scenario()) << "\n";
+      }
+      if (floor) {
+        FloorCounts f;
+        if (!(s = CountUnavoidablePairs(config, env->scenario(), &f)).ok()) return Fail(s);
+        conflicting.Add(f.conflicting_pairs);
+        conflicting_intrusions.Add(static_cast<double>(f.conflicting_intrusions));
+        unresolved.Add(f.unresolved_pairs);
+        unresolved_intrusions.Add(static_cast<double>(f.unresolved_intrusions));
       }
       RunEpisode(env.get(), mvp, mvp_config, &buffers);
       const EpisodeMetrics& m = env->metrics();
@@ -165,6 +183,22 @@ int Main(int argc, char** argv) {
     std::printf("%4lld %12.2f ± %7.2f %10.3f ± %5.3f %12.4f ± %7.4f %9.1f%% %8.1f\n", count,
                 intrusions.mean(), intrusions.stddev(), actions.mean(), actions.stddev(),
                 overhead.mean(), overhead.stddev(), 100 * exited.mean(), steps.mean());
+    if (floor) {
+      char line[160];
+      std::snprintf(line, sizeof line, "%4lld %18.2f %17.2f %17.2f %17.2f %12lld\n", count,
+                    conflicting.mean(), conflicting_intrusions.mean(), unresolved.mean(),
+                    unresolved_intrusions.mean(),
+                    static_cast<long long>(std::lround(unresolved.sum)));
+      floor_table += line;
+    }
+  }
+  if (floor) {
+    std::printf(
+        "\nfloor, per scenario: the pairs that lose separation with no action, and those of them "
+        "that\nno tried manoeuvre keeps apart (an upper bound of the unavoidable ones)\n"
+        "%4s %18s %17s %17s %17s %12s\n%s",
+        "M", "conflicting pairs", "their intrusions", "unresolved pairs", "their intrusions",
+        "unresolved", floor_table.c_str());
   }
   return 0;
 }
