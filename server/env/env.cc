@@ -16,7 +16,8 @@ Env::Env(const EnvConfig& config, std::shared_ptr<const EnvSpec> spec)
       sim_(config.sim),
       observer_(config),
       was_present_(config.scenario.num_aircraft, 0),
-      chosen_(std::max(1, config.priority_k)) {}
+      chosen_(std::max(1, config.priority_k)),
+      agent_events_(config.reward.individual != 0.0 ? config.scenario.num_aircraft : 0) {}
 
 Status Env::Create(const EnvConfig& config, std::unique_ptr<Env>* out) {
   ATCSIM_RETURN_IF_ERROR(ValidateEnvConfig(config));
@@ -91,6 +92,10 @@ void Env::ExecuteTurn(int slot, float action, StepEvents* events) {
   ++events->executed_turns;
   events->turn_size_sum += magnitude / config_.max_turn_deg;
   last_executed_.push_back(slot);
+  if (!agent_events_.empty()) {
+    agent_events_[slot].executed_turn = true;
+    agent_events_[slot].turn_size = magnitude / config_.max_turn_deg;
+  }
 }
 
 Status Env::Step(const float* actions, const StepBuffers& out) {
@@ -109,9 +114,16 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
 
   StepEvents events;
   last_executed_.clear();
+  const bool own_rewards = !agent_events_.empty();
+  if (own_rewards) std::fill(agent_events_.begin(), agent_events_.end(), AgentEvents{});
   if (config_.use_priority) {
     for (int i = 0; i < m; ++i) {
       events.positive_priorities += was_present_[i] & (actions[2 * i] > 0.0f);  // no branch
+    }
+    if (own_rewards) {
+      for (int i = 0; i < m; ++i) {
+        agent_events_[i].positive_priority = was_present_[i] && actions[2 * i] > 0.0f;
+      }
     }
     const int chosen =
         PriorityFilterInto(actions, 2, was_present_.data(), m, config_.priority_k, chosen_.data());
@@ -128,6 +140,9 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
   // Stop early once every aircraft has left, so PL20's clock matches four 5 s steps.
   for (int64_t s = 0; s < substeps && sim_.num_present() > 0; ++s) {
     events.intrusions += sim_.Advance();
+    if (own_rewards) {
+      for (int i : sim_.present_list()) agent_events_[i].intrusion_substeps += sim_.in_intrusion(i);
+    }
   }
 
   drift_.Update(sim_);
@@ -151,7 +166,12 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
     const bool active = was_present[i] != 0;
     const bool present_now = sim_.present(i);
     active_out[i] = active;
-    reward_out[i] = active ? reward : 0.0f;
+    reward_out[i] =
+        !active ? 0.0f
+        : own_rewards
+            ? static_cast<float>(
+                  ComputeAgentReward(config_.reward, sim_, drift_, agent_events_[i], i).total())
+            : reward;
     const bool exited_now = active && !present_now;
     terminated_out[i] = active && (individual ? exited_now : episode_terminated);
     truncated_out[i] = active && present_now && episode_truncated;

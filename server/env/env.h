@@ -104,6 +104,7 @@ class Env {
   std::vector<uint8_t> was_present_;
   std::vector<int> last_executed_;
   std::vector<int> chosen_;
+  std::vector<AgentEvents> agent_events_;  // the last step's, with reward.individual
   bool started_ = false;
   bool episode_over_ = false;
 };

@@ -60,6 +60,7 @@ const std::vector<ParamField>& ParamFields() {
       {"reward.priority", nullptr, nullptr, &RewardConfig::priority, nullptr, nullptr, nullptr},
       {"reward.action_cost", nullptr, nullptr, &RewardConfig::action_cost, nullptr, nullptr,
        nullptr},
+      {"reward.individual", nullptr, nullptr, &RewardConfig::individual, nullptr, nullptr, nullptr},
       {"reward.re_intrusion", nullptr, nullptr, &RewardConfig::re_intrusion, nullptr, nullptr,
        nullptr},
       {"reward.re_drift", nullptr, nullptr, &RewardConfig::re_drift, nullptr, nullptr, nullptr},
@@ -219,6 +220,9 @@ Status ValidateEnvConfig(const EnvConfig& c) {
   ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.turn_size", r.turn_size));
   ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.priority", r.priority));
   ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.action_cost", r.action_cost));
+  if (r.individual != 0.0 && r.individual != 1.0) {
+    return InvalidField("reward.individual", r.individual, "must be 0 (shared) or 1 (individual)");
+  }
   ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.re_intrusion", r.re_intrusion));
   ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.re_drift", r.re_drift));
   ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.re_drift_offset", r.re_drift_offset));

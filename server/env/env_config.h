@@ -35,6 +35,9 @@ struct RewardConfig {
   double turn_size = -0.1;   // x |turn| / max_turn_deg, per executed turn
   double priority = 0.0;     // per agent whose priority > 0 (SA: -0.01)
   double action_cost = 0.0;  // per executed turn (PL5, PL20: -0.1)
+  // 1: each agent gets its own terms (its intrusions, drift, priority and executed turn) instead
+  // of the shared sum; 0 (DESIGN's, the paper's): every agent gets the shared sum.
+  double individual = 0.0;
   // Badea et al. (RE): sum over present aircraft of
   //   re_intrusion * in_intrusion + re_drift * (re_drift_offset - |drift in rad|).
   bool badea = false;

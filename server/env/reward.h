@@ -1,4 +1,4 @@
-// The shared per-step reward (reconstructed Table 2).
+// The per-step reward (reconstructed Table 2): shared by all agents, or each agent's own.
 #ifndef ATCSIM_SERVER_ENV_REWARD_H_
 #define ATCSIM_SERVER_ENV_REWARD_H_
 
@@ -28,6 +28,20 @@ struct RewardTerms {
 // up to date for the present aircraft.
 RewardTerms ComputeReward(const RewardConfig& config, const Simulator& sim, const DriftCache& drift,
                           const StepEvents& events);
+
+// What happened to one agent in one env step, for the individual reward.
+struct AgentEvents {
+  int intrusion_substeps = 0;      // sub-steps that ended with the aircraft in an intrusion
+  double turn_size = 0;            // |turn| / max_turn_deg of its executed turn, else 0
+  bool executed_turn = false;      // its turn reached the simulator
+  bool positive_priority = false;  // its priority was > 0 (SA)
+};
+
+// One agent's own reward terms (reward.individual = 1): the shared terms restricted to aircraft
+// `slot` (its intrusions count once per sub-step, whatever the number of pairs). Computed on the
+// state after the step; an aircraft that left has no drift.
+RewardTerms ComputeAgentReward(const RewardConfig& config, const Simulator& sim,
+                               const DriftCache& drift, const AgentEvents& events, int slot);
 
 }  // namespace atcsim
 

@@ -151,5 +151,61 @@ TEST_CASE("ComputeReward evaluates each coefficient independently") {
   CHECK(t.total() == Approx(-13.375));
 }
 
+TEST_CASE("Individual reward: each agent its own terms, the shared terms unchanged") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("SA", &c).ok());
+  c.scenario.num_aircraft = 3;
+  c.num_neighbours = 2;
+  c.reward.priority = -0.1;
+  REQUIRE(SetConfigParam("reward.individual", 1, &c).ok());
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  // 0 and 1 intrude; 2 is far away and turns 11.25 deg; 0 asks with a lower priority.
+  REQUIRE(env->ResetToScenario(
+                 Crafted({{30, 30, 30, 120, 450}, {34, 30, 34, 120, 450}, {90, 30, 90, 120, 450}}),
+                 b.view())
+              .ok());
+  const float joint[] = {0.2f, 0.0f, -1.0f, 0.0f, 0.5f, 0.5f};
+  REQUIRE(env->Step(joint, b.view()).ok());
+  REQUIRE(env->last_executed() == std::vector<int>{2});
+  const double drift2 = std::fabs(env->sim().DriftDeg(2));
+  CHECK(drift2 == Approx(11.25).epsilon(0.05));
+  CHECK(b.reward[0] == Approx(-1.0 - 0.1 - 0.1 * std::fabs(env->sim().DriftDeg(0)) / 180));
+  CHECK(b.reward[1] == Approx(-1.0 - 0.1 * std::fabs(env->sim().DriftDeg(1)) / 180));
+  CHECK(b.reward[2] == Approx(-0.1 - 0.1 * 0.5 - 0.1 * drift2 / 180));
+  // The shared terms, and the episode return built from them, are the shared reward's.
+  const RewardTerms& t = env->last_reward_terms();
+  CHECK(t.intrusion == -1.0);
+  CHECK(t.priority == Approx(-0.2));
+  CHECK(t.turn_size == Approx(-0.05));
+  CHECK(env->metrics().episode_return == Approx(t.total()));
+  CHECK(SetConfigParam("reward.individual", 0.5, &c).ok());
+  CHECK(ValidateEnvConfig(c).code() == StatusCode::kInvalidArgument);
+}
+
+TEST_CASE("Individual reward: an agent that left gets no drift, a departed one nothing") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PA", &c).ok());
+  c.scenario.num_aircraft = 2;
+  c.num_neighbours = 1;
+  c.reward.individual = 1;
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  // Aircraft 0 is 5.5 NM from its exit (radius 5): it leaves in the first step.
+  REQUIRE(env->ResetToScenario(Crafted({{30, 30, 30, 35.5, 450}, {80, 30, 80, 120, 450}}), b.view())
+              .ok());
+  const float turn_first[] = {1.0f, 0.0f};
+  REQUIRE(env->Step(turn_first, b.view()).ok());
+  REQUIRE(!env->sim().present(0));
+  CHECK(b.reward[0] == Approx(-0.1));  // its executed turn only
+  CHECK(b.reward[1] == Approx(0.0).margin(1e-9));
+  const float none[] = {0.0f, 0.0f};
+  REQUIRE(env->Step(none, b.view()).ok());
+  CHECK(b.active[0] == 0);
+  CHECK(b.reward[0] == 0.0f);
+}
+
 }  // namespace
 }  // namespace atcsim
