@@ -37,6 +37,8 @@ def evaluate(env_config: Dict, policy, counts: Sequence[int], scenarios: int,
             config = dict(env_config, num_aircraft=int(m))
             venv = atcsim.vector_env(config, min(batch, scenarios), endpoint=endpoint)
             try:
+                if hasattr(policy, "check_env"):
+                    policy.check_env(config["env"], venv.spec.obs_dim, venv.spec.action_dim)
                 runs = [(policy_name, policy)] if policy is not None else []
                 if baseline or policy is None:
                     runs.append(("none", None))
@@ -103,7 +105,10 @@ def main(argv=None) -> int:
         if not a.model:
             p.error("--model is required unless --policy none")
         from atcsim.learn.policy import Policy
-        policy = Policy.load(a.model)
+        try:
+            policy = Policy.load(a.model)
+        except (OSError, ValueError) as e:
+            p.error(f"--model: {e}")
         env_config = policy.env_config_any_size()
     elif a.model:
         p.error(f"--model goes with --policy model, not {a.policy}")
@@ -115,8 +120,11 @@ def main(argv=None) -> int:
             env_config[key] = value
     counts = [int(x) for x in a.aircraft.split(",")]
     name = "mvp" if a.policy == "mvp" else "model"
-    result = evaluate(env_config, policy, counts, a.scenarios, a.endpoint, a.batch,
-                      policy_name=name)
+    try:
+        result = evaluate(env_config, policy, counts, a.scenarios, a.endpoint, a.batch,
+                          policy_name=name)
+    except ValueError as e:  # a model that cannot act in the env asked for
+        p.error(f"--model: {e}")
     if a.csv:
         with open(a.csv, "w", newline="") as f:
             w = csv.DictWriter(f, CSV_COLUMNS)
