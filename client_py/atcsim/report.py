@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 
@@ -33,6 +34,9 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     run_dir = os.path.join(a.out, "run")
+    # The report trains afresh each time: the previous report's run goes, anything else stays.
+    if os.path.exists(os.path.join(run_dir, "config.json")):
+        shutil.rmtree(run_dir)
     train_args = build_parser().parse_args(
         ["--out", run_dir, "--env", "SA", "--aircraft", "15", "--neighbours", "4",
          "--termination", "individual", "--max-minutes", str(a.minutes), "--episodes", "1000000",

@@ -46,7 +46,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--torch-threads", type=int, default=d.torch_threads)
     for name in ("hidden", "layers", "batch_size", "buffer_size", "random_steps", "update_every"):
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(s, name))
-    for name in ("lr", "gamma", "tau", "init_alpha", "target_entropy_scale"):
+    p.add_argument("--demo-policy", default=d.demo_policy,
+                   help="server-side policy that plays the first --demo-episodes, e.g. mvp")
+    p.add_argument("--demo-episodes", type=int, default=d.demo_episodes)
+    p.add_argument("--bc-updates", type=int, default=d.bc_updates,
+                   help="cloning steps of the actor on the demonstrations")
+    p.add_argument("--critic-warmup-updates", type=int, default=d.critic_warmup_updates,
+                   help="updates of the critics alone after cloning")
+    for name in ("lr", "gamma", "tau", "init_alpha", "target_entropy_scale", "bc_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(s, name))
     p.add_argument("--endpoint", default=None, help="server; default: a private one")
     p.add_argument("--out", required=True, help="run directory")
@@ -59,7 +66,8 @@ def config_from_args(a) -> TrainConfig:
     sac = SACConfig(hidden=a.hidden, layers=a.layers, lr=a.lr, gamma=a.gamma, tau=a.tau,
                     batch_size=a.batch_size, buffer_size=a.buffer_size,
                     random_steps=a.random_steps, update_every=a.update_every,
-                    init_alpha=a.init_alpha, target_entropy_scale=a.target_entropy_scale)
+                    init_alpha=a.init_alpha, target_entropy_scale=a.target_entropy_scale,
+                    bc_weight=a.bc_weight)
     return TrainConfig(env=a.env, num_aircraft=a.aircraft, num_neighbours=a.neighbours,
                        termination=a.termination, params=parse_params(a.param),
                        episodes=a.episodes, max_minutes=a.max_minutes, num_envs=a.num_envs,
@@ -67,13 +75,18 @@ def config_from_args(a) -> TrainConfig:
                        validation_scenarios=a.validation_scenarios, keep_best=a.keep_best,
                        checkpoint_every=a.checkpoint_every,
                        checkpoint_replay=not a.no_checkpoint_replay,
-                       torch_threads=a.torch_threads, sac=sac)
+                       torch_threads=a.torch_threads, demo_policy=a.demo_policy,
+                       demo_episodes=a.demo_episodes, bc_updates=a.bc_updates,
+                       critic_warmup_updates=a.critic_warmup_updates, sac=sac)
 
 
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
-    trainer = Trainer(config_from_args(a), a.out, endpoint=a.endpoint, resume=a.resume,
-                      progress=not a.no_progress)
+    try:
+        trainer = Trainer(config_from_args(a), a.out, endpoint=a.endpoint, resume=a.resume,
+                          progress=not a.no_progress)
+    except ValueError as e:  # a run directory that cannot take this run; nothing was written
+        build_parser().error(str(e))
     try:
         summary = trainer.run()
     finally:

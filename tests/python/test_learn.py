@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -28,7 +29,7 @@ def test_replay_buffer_wraps_around():
               np.zeros(n))
     assert len(b) == 5
     assert sorted(b.rew.tolist()) == [0, 1, 1, 2, 2]  # the oldest entry was overwritten
-    obs, act, rew, nxt, done = b.sample(64, np.random.default_rng(0))
+    obs, act, rew, nxt, done, demo = b.sample(64, np.random.default_rng(0))
     assert obs.shape == (64, 2) and set(rew.tolist()) <= {0.0, 1.0, 2.0}
     c = ReplayBuffer(5, 2, 1)
     c.load_state_dict(b.state_dict())
@@ -209,3 +210,125 @@ def test_trainer_with_a_time_budget_and_a_progress_bar(server, tmp_path):
                       progress=True).run()
     assert 0 < summary["episodes"] < 1000  # stopped by the budget, not the episode cap
     assert summary["wall_s"] < 60
+
+
+def test_behaviour_cloning_pulls_the_actor_to_the_demonstrated_actions():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(256, 6)).astype(np.float32)
+    demo_act = np.tile(np.array([[0.6, -0.4]], np.float32), (256, 1))
+    batch = (obs, demo_act, np.zeros(256, np.float32), obs, np.ones(256, np.float32))
+
+    def distance_after(bc_weight, demo):
+        sac = SAC(6, 2, SACConfig(hidden=64, layers=2, bc_weight=bc_weight), seed=1)
+        for _ in range(200):
+            sac.update(*batch, demo=demo)
+        return np.abs(sac.act(obs, deterministic=True) - demo_act).mean()
+
+    ones, zeros = np.ones(256, np.float32), np.zeros(256, np.float32)
+    assert distance_after(10.0, ones) < 0.06
+    assert distance_after(10.0, zeros) > 0.3  # only demonstrated transitions are cloned
+    assert distance_after(0.0, ones) > 0.3
+    cloned = SAC(6, 2, SACConfig(hidden=64, layers=2), seed=1)
+    for _ in range(200):
+        cloned.clone(obs, demo_act)
+    assert np.abs(cloned.act(obs, deterministic=True) - demo_act).mean() < 0.05
+
+
+def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, tmp_path):
+    params = {"max_time_s": 100}
+    config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=3,
+                         validate_every=100, normalizer_episodes=1, params=params,
+                         demo_policy="mvp", demo_episodes=2,
+                         sac=SACConfig(hidden=16, layers=1, batch_size=16, bc_weight=1.0))
+    out = tmp_path / "run"
+    Trainer(config, str(out), endpoint=server.endpoint, progress=False).run()
+    rows = list(csv.DictReader(open(out / "train.csv")))
+    # One env from train scenario 0: the first two episodes are MVP's on scenarios 0 and 1.
+    venv = atcsim.vector_env(config.env_config(), 1, endpoint=server.endpoint)
+    mvp = run_scenarios(venv, "mvp", "train", [0, 1])
+    venv.close()
+    assert sum(e["actions"] for e in mvp) > 0
+    for row, e in zip(rows[:2], mvp):
+        assert (int(row["actions"]), int(row["intrusions"])) == (e["actions"], e["intrusions"])
+        assert float(row["reward"]) == pytest.approx(e["episode_return"])
+    demo = torch.load(out / "checkpoint.pt", weights_only=False)["replay"]["demo"]
+    first_two = sum(int(r["steps"]) for r in rows[:2])
+    assert 0 < demo.sum() < len(demo) and demo[:demo.argmin()].all()
+    assert demo.argmin() <= first_two * 6
+    with pytest.raises(ValueError, match="needs demo_policy"):
+        Trainer(TrainConfig(demo_episodes=5), str(tmp_path / "x"), endpoint=server.endpoint)
+    with pytest.raises(atcsim.AtcsimError, match="mvp"):  # the error names the choices
+        Trainer(TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=1,
+                            normalizer_episodes=1, params=params, demo_policy="nope",
+                            demo_episodes=1), str(tmp_path / "y"), endpoint=server.endpoint,
+                progress=False).run()
+
+
+def test_a_saved_model_reloads_to_the_same_actions(tmp_path):
+    normalizer = ObsNormalizer(np.zeros(6, np.float32), np.ones(6, np.float32))
+    sac = SAC(6, 2, SACConfig(hidden=32, layers=2), seed=3)
+    policy = Policy(sac.actor, normalizer, {"env": "SA", "num_neighbours": 1})
+    obs = np.random.default_rng(1).normal(size=(50, 6)).astype(np.float32)
+    policy.save(str(tmp_path / "m.pt"))
+    again = Policy.load(str(tmp_path / "m.pt"))
+    assert np.array_equal(again(obs), policy(obs))
+
+
+def _snapshot(directory):
+    return {p: p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def test_a_run_directory_that_cannot_take_the_run_is_refused_and_left_as_it_was(server,
+                                                                                 tmp_path):
+    config = TrainConfig(env="PA", num_aircraft=4, num_neighbours=2, episodes=1,
+                         validate_every=100, normalizer_episodes=1, params={"max_time_s": 50},
+                         sac=SACConfig(hidden=16, layers=1, batch_size=8, random_steps=5))
+    run = tmp_path / "run"
+    Trainer(config, str(run), endpoint=server.endpoint, progress=False).run()
+    before = _snapshot(run)
+    with pytest.raises(ValueError, match="already holds a training run"):
+        Trainer(config, str(run), endpoint=server.endpoint)
+    other = TrainConfig.from_dict({**asdict(config), "num_aircraft": 5})
+    with pytest.raises(ValueError, match="num_aircraft: 4 in the run, 5 given"):
+        Trainer(other, str(run), endpoint=server.endpoint, resume=True)
+    assert _snapshot(run) == before
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "train.csv").write_text("episode\n1\n")
+    with pytest.raises(ValueError, match="not a run that can be resumed"):
+        Trainer(config, str(broken), endpoint=server.endpoint, resume=True)
+    assert _snapshot(broken) == {broken / "train.csv": b"episode\n1\n"}
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="is a file"):
+        Trainer(config, str(tmp_path / "file"), endpoint=server.endpoint, resume=True)
+    out = subprocess.run([sys.executable, "-m", "atcsim.train", "--env", "PA", "--out", str(run)],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "already holds a training run" in out.stderr
+    assert _snapshot(run) == before
+
+
+def test_a_model_of_another_kind_or_env_is_refused_naming_which(server, tmp_path):
+    from atcsim.evaluate import evaluate
+    normalizer = ObsNormalizer(np.zeros(18, np.float32), np.ones(18, np.float32))
+    sac = SAC(18, 2, SACConfig(hidden=16, layers=1), seed=0)
+    model = str(tmp_path / "sa_n2.pt")
+    Policy(sac.actor, normalizer, {"env": "SA", "num_neighbours": 2}).save(model)
+    policy = Policy.load(model)
+    with pytest.raises(ValueError, match="size 18 \\(N = 2\\); this env's have size 36"):
+        evaluate({"env": "SA", "num_neighbours": 4}, policy, [10], 2, server.endpoint)
+    with pytest.raises(ValueError, match="trained on env SA, not PA"):
+        evaluate({"env": "PA", "num_neighbours": 2}, policy, [10], 2, server.endpoint)
+    (tmp_path / "sb3.zip").write_bytes(b"PK\x03\x04 not torch")
+    torch.save({"policy": {}}, tmp_path / "other.pt")
+    torch.save({"sac": {}, "state": {}}, tmp_path / "checkpoint.pt")
+    torch.save({"format": "atcsim.policy.jax/1"}, tmp_path / "jax.pt")
+    for name, message in (("sb3.zip", "torch cannot read it"),
+                          ("other.pt", "it lacks actor"),
+                          ("checkpoint.pt", "a training checkpoint, not a model"),
+                          ("jax.pt", "format 'atcsim.policy.jax/1'")):
+        with pytest.raises(ValueError, match=message):
+            Policy.load(str(tmp_path / name))
+    out = subprocess.run([sys.executable, "-m", "atcsim.evaluate", "--model", model, "--env",
+                          "PA", "--endpoint", server.endpoint, "--scenarios", "2"],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "trained on env SA, not PA" in out.stderr

@@ -1,4 +1,4 @@
-"""A fixed-size ring buffer of per-agent transitions (o, a, r, o', terminal)."""
+"""A fixed-size ring buffer of per-agent transitions (o, a, r, o', terminal, demonstrated)."""
 
 from __future__ import annotations
 
@@ -16,14 +16,16 @@ class ReplayBuffer:
         self.rew = np.empty(self.capacity, np.float32)
         self.next_obs = np.empty((self.capacity, obs_dim), np.float32)
         self.done = np.empty(self.capacity, np.float32)
+        self.demo = np.empty(self.capacity, np.float32)
         self.size = 0
         self.pos = 0
 
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs, act, rew, next_obs, done) -> None:
-        """Appends a batch of transitions (first axis = transitions)."""
+    def add(self, obs, act, rew, next_obs, done, demo: bool = False) -> None:
+        """Appends a batch of transitions (first axis = transitions); ``demo`` marks them as
+        demonstrations."""
         n = len(rew)
         if n == 0:
             return
@@ -37,23 +39,27 @@ class ReplayBuffer:
         self.rew[idx] = rew
         self.next_obs[idx] = next_obs
         self.done[idx] = done
+        self.demo[idx] = float(demo)
         self.pos = (self.pos + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
     def sample(self, batch_size: int, rng: np.random.Generator):
-        """A uniform mini-batch (with replacement)."""
+        """A uniform mini-batch (with replacement): obs, act, rew, next_obs, done, demo."""
         idx = rng.integers(0, self.size, batch_size)
-        return self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.done[idx]
+        return (self.obs[idx], self.act[idx], self.rew[idx], self.next_obs[idx], self.done[idx],
+                self.demo[idx])
 
     def state_dict(self) -> dict:
         """The filled part, for checkpoints."""
         return {"obs": self.obs[:self.size].copy(), "act": self.act[:self.size].copy(),
                 "rew": self.rew[:self.size].copy(), "next_obs": self.next_obs[:self.size].copy(),
-                "done": self.done[:self.size].copy(), "pos": self.pos}
+                "done": self.done[:self.size].copy(), "demo": self.demo[:self.size].copy(),
+                "pos": self.pos}
 
     def load_state_dict(self, state: dict) -> None:
         n = len(state["rew"])
         for name in ("obs", "act", "rew", "next_obs", "done"):
             getattr(self, name)[:n] = state[name]
+        self.demo[:n] = state.get("demo", 0.0)  # checkpoints from before demonstrations
         self.size = n
         self.pos = int(state["pos"])

@@ -25,6 +25,9 @@ class SACConfig:
     update_every: int = 2        # one update per this many env steps
     init_alpha: float = 1.0
     target_entropy_scale: float = 1.0  # target entropy = -scale * action_dim
+    # Behaviour cloning on demonstrated transitions: this weight times the mean squared distance
+    # between the actor's deterministic action and the demonstrated one, over the batch.
+    bc_weight: float = 0.0
 
 
 def mlp(inputs: int, outputs: int, hidden: int, layers: int) -> nn.Sequential:
@@ -48,6 +51,10 @@ class Actor(nn.Module):
         mean, log_std = self.net(obs).split(self.act_dim, dim=-1)
         if deterministic:
             return torch.tanh(mean), None
+        return self.sample(mean, log_std)
+
+    def sample(self, mean: torch.Tensor, log_std: torch.Tensor):
+        """A squashed sample and its log density, from the network's outputs."""
         log_std = log_std.clamp(-20, 2)
         noise = torch.randn_like(mean)
         u = mean + log_std.exp() * noise
@@ -128,8 +135,22 @@ class SAC:
         action, _ = self.actor(torch.as_tensor(obs), deterministic)
         return action.numpy().astype(np.float32)
 
-    def update(self, obs, act, rew, next_obs, done) -> Dict[str, float]:
-        """One gradient step on a mini-batch; returns the losses."""
+    def clone(self, obs, act) -> float:
+        """One behaviour-cloning step of the actor alone: its deterministic actions toward the
+        demonstrated ones. Returns the loss."""
+        obs, act = torch.as_tensor(obs), torch.as_tensor(act)
+        mean, _ = self.actor.net(obs).split(self.act_dim, dim=-1)
+        loss = (torch.tanh(mean) - act).square().sum(-1).mean()
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return loss.item()
+
+    def update(self, obs, act, rew, next_obs, done, demo=None,
+               learn_actor: bool = True) -> Dict[str, float]:
+        """One gradient step on a mini-batch; returns the losses. ``demo`` (1 for a
+        demonstrated transition, else 0) selects where the behaviour-cloning term applies.
+        Without learn_actor only the critics learn (the actor and temperature stay)."""
         obs, act, next_obs = (torch.as_tensor(x) for x in (obs, act, next_obs))
         rew, done = torch.as_tensor(rew), torch.as_tensor(done)
         alpha = self.log_alpha.exp().detach()
@@ -139,19 +160,33 @@ class SAC:
             q_next = self.critic_target(torch.cat([next_obs, next_act], -1)).amin(0)
             target = rew + c.gamma * (1 - done) * (q_next - alpha * next_logp)
         critic_loss = (self.critic(torch.cat([obs, act], -1)) - target).square().mean(1).sum()
-        new_act, logp = self.actor(obs)
+        if not learn_actor:
+            self.optimizer.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            self.optimizer.step()
+            self._update_targets()
+            return {"critic_loss": critic_loss.item(), "alpha": alpha.item()}
+        mean, log_std = self.actor.net(obs).split(self.act_dim, dim=-1)
+        new_act, logp = self.actor.sample(mean, log_std)
         q = self.critic(torch.cat([obs, new_act], -1), detach_params=True).amin(0)
         actor_loss = (alpha * logp - q).mean()
+        if c.bc_weight > 0 and demo is not None:
+            demo = torch.as_tensor(demo)
+            bc = ((torch.tanh(mean) - act).square().sum(-1) * demo).mean()
+            actor_loss = actor_loss + c.bc_weight * bc
         alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
         self.optimizer.zero_grad(set_to_none=True)
         (critic_loss + actor_loss + alpha_loss).backward()
         self.optimizer.step()
-        with torch.no_grad():
-            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
-                tp.lerp_(p, c.tau)
-        self.updates += 1
+        self._update_targets()
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
                 "alpha": alpha.item()}
+
+    @torch.no_grad()
+    def _update_targets(self) -> None:
+        for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
+            tp.lerp_(p, self.config.tau)
+        self.updates += 1
 
     def state_dict(self) -> dict:
         return {"config": asdict(self.config), "obs_dim": self.obs_dim, "act_dim": self.act_dim,

@@ -45,6 +45,14 @@ class TrainConfig:
     checkpoint_every: int = 100       # episodes
     checkpoint_replay: bool = True    # include the replay buffer (resume is then exact)
     torch_threads: int = 0            # 0: torch's default
+    # Demonstrations: the first demo_episodes episodes are played by a server-side policy (e.g.
+    # "mvp") with no updates; their transitions enter the replay buffer marked (SACConfig.
+    # bc_weight). Then bc_updates cloning steps of the actor (half of each batch from the
+    # transitions where the demonstrator acts) and critic_warmup_updates of the critics alone.
+    demo_policy: str = ""
+    demo_episodes: int = 0
+    bc_updates: int = 0
+    critic_warmup_updates: int = 0
     sac: SACConfig = field(default_factory=SACConfig)
 
     def env_config(self) -> Dict[str, Any]:
@@ -57,6 +65,49 @@ class TrainConfig:
         d = dict(d)
         sac = SACConfig(**d.pop("sac", {}))
         return TrainConfig(sac=sac, **d)
+
+
+# What a run directory holds once training has started.
+_RUN_FILES = ("config.json", "train.csv", "checkpoint.pt")
+# Settings a resumed run may change: its budget and how it uses the machine.
+_RESUMABLE_CHANGES = {"episodes", "max_minutes", "torch_threads", "checkpoint_every"}
+
+
+def _flat(config: Dict[str, Any]) -> Dict[str, Any]:
+    """A config dict with the SAC settings as "sac.NAME" entries."""
+    out = {k: v for k, v in config.items() if k != "sac"}
+    out.update({f"sac.{k}": v for k, v in config.get("sac", {}).items()})
+    return out
+
+
+def _check_run_dir(out_dir: str, config: TrainConfig, resume: bool) -> bool:
+    """Whether to resume from out_dir; raises ValueError, before anything is written, for a
+    directory that cannot take this run: a file, a run when not resuming, a run without a
+    checkpoint, or a run with other settings."""
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise ValueError(f"run directory {out_dir} is a file")
+    present = [f for f in _RUN_FILES if os.path.exists(os.path.join(out_dir, f))]
+    if not resume:
+        if present:
+            raise ValueError(f"{out_dir} already holds a training run ({', '.join(present)}); "
+                             "resume it (--resume) or choose another directory")
+        return False
+    if not present:
+        return False  # nothing to resume yet: a new run
+    if not os.path.exists(os.path.join(out_dir, "checkpoint.pt")) or \
+            not os.path.exists(os.path.join(out_dir, "config.json")):
+        raise ValueError(f"{out_dir} is not a run that can be resumed: it holds "
+                         f"{', '.join(present)} but not both checkpoint.pt and config.json")
+    with open(os.path.join(out_dir, "config.json")) as f:
+        saved = _flat(json.load(f))
+    given = _flat(asdict(config))
+    changed = sorted(k for k in set(saved) | set(given)
+                     if k not in _RESUMABLE_CHANGES and saved.get(k) != given.get(k))
+    if changed:
+        diffs = "; ".join(f"{k}: {saved.get(k)!r} in the run, {given.get(k)!r} given"
+                          for k in changed)
+        raise ValueError(f"{out_dir} was trained with other settings ({diffs})")
+    return True
 
 
 class _Logs:
@@ -102,12 +153,18 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, out_dir: str, endpoint: Optional[str] = None,
                  resume: bool = False, progress: bool = True):
+        for name in ("demo_episodes", "bc_updates", "critic_warmup_updates"):
+            if getattr(config, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
+        if config.demo_episodes > 0 and not config.demo_policy:
+            raise ValueError("demo_episodes > 0 needs demo_policy (a server-side policy, e.g. "
+                             "'mvp')")
         self.config = config
         self.out_dir = out_dir
         self.progress = progress
-        os.makedirs(os.path.join(out_dir, "best"), exist_ok=True)
         self.checkpoint_path = os.path.join(out_dir, "checkpoint.pt")
-        self.resume = resume and os.path.exists(self.checkpoint_path)
+        self.resume = _check_run_dir(out_dir, config, resume)
+        os.makedirs(os.path.join(out_dir, "best"), exist_ok=True)
         if config.torch_threads:
             torch.set_num_threads(config.torch_threads)
         self._server = None
@@ -131,6 +188,21 @@ class Trainer:
         with open(os.path.join(self.out_dir, "best", "index.json"), "w") as f:
             json.dump(best, f, indent=1)
 
+    def _learn_from_demonstrations(self, sac: SAC, buffer: ReplayBuffer, spec,
+                                   rng: np.random.Generator) -> None:
+        """Cloning, then the critics' warm-up, on the demonstrations in the buffer."""
+        c = self.config
+        demo = np.flatnonzero(buffer.demo[:len(buffer)])
+        if c.bc_updates > 0 and len(demo):
+            acts = np.abs(buffer.act[demo] - spec.no_action()).max(-1) > 1e-6
+            groups = [g for g in (demo[acts], demo[~acts]) if len(g)]
+            half = c.sac.batch_size // len(groups)
+            for _ in range(c.bc_updates):
+                idx = np.concatenate([g[rng.integers(0, len(g), half)] for g in groups])
+                sac.clone(buffer.obs[idx], buffer.act[idx])
+        for _ in range(c.critic_warmup_updates if len(buffer) else 0):
+            sac.update(*buffer.sample(c.sac.batch_size, rng), learn_actor=False)
+
     def run(self) -> Dict[str, Any]:
         c = self.config
         venv = atcsim.vector_env(c.env_config(), c.num_envs, endpoint=self.endpoint, seed=c.seed)
@@ -141,6 +213,7 @@ class Trainer:
         sac = SAC(spec.obs_dim, spec.action_dim, c.sac, seed=c.seed)
         buffer = ReplayBuffer(c.sac.buffer_size, spec.obs_dim, spec.action_dim)
         state = {"episodes": 0, "env_steps": 0, "next_train": c.seed * 1_000_003 % (1 << 31),
+                 "learning_from_step": None,  # env steps when the demonstrations ended
                  "wall_s": 0.0, "best": [], "timing": {"step": 0.0, "update": 0.0, "act": 0.0,
                                                        "validate": 0.0, "updates": 0}}
         if self.resume:
@@ -150,6 +223,7 @@ class Trainer:
             if "replay" in ck:
                 buffer.load_state_dict(ck["replay"])
             state = ck["state"]
+            state.setdefault("learning_from_step", 0)  # a run from before demonstrations
             rng.bit_generator.state = ck["rng"]
         else:
             normalizer = ObsNormalizer.from_rollouts(venv, spec, c.normalizer_episodes)
@@ -195,7 +269,15 @@ class Trainer:
                 t0 = time.perf_counter()
                 norm = normalizer(obs)
                 actions = venv.no_action()
-                if active.any():
+                demonstrating = state["episodes"] < c.demo_episodes
+                if not demonstrating and state["learning_from_step"] is None:
+                    t3 = time.perf_counter()
+                    self._learn_from_demonstrations(sac, buffer, spec, rng)
+                    timing["update"] += time.perf_counter() - t3
+                    state["learning_from_step"] = state["env_steps"]
+                if demonstrating:
+                    actions = venv.policy_actions(c.demo_policy)
+                elif active.any():
                     if state["env_steps"] < c.sac.random_steps:
                         actions[active] = rng.uniform(-1, 1, (int(active.sum()), spec.action_dim))
                     else:
@@ -208,12 +290,13 @@ class Trainer:
                 m = info["active"]
                 # Truncation is not terminal: the learner bootstraps through it.
                 buffer.add(norm[m], actions[m], rew[m], normalizer(next_obs)[m],
-                           term[m].astype(np.float32))
+                           term[m].astype(np.float32), demo=demonstrating)
                 state["env_steps"] += c.num_envs
                 t3 = time.perf_counter()
-                while (timing["updates"] < state["env_steps"] // c.sac.update_every
+                learned = state["env_steps"] - (state["learning_from_step"] or 0)
+                while (not demonstrating and timing["updates"] < learned // c.sac.update_every
                        and len(buffer) >= c.sac.batch_size):
-                    losses = sac.update(*buffer.sample(c.sac.batch_size, rng))
+                    sac.update(*buffer.sample(c.sac.batch_size, rng))
                     timing["updates"] += 1
                 timing["update"] += time.perf_counter() - t3
                 obs, active = next_obs.copy(), info["present"].copy()
@@ -234,7 +317,9 @@ class Trainer:
                         bar.set_postfix(reward=f"{np.mean([r['reward'] for r in recent]):.1f}",
                                         intr=f"{np.mean([r['intrusions'] for r in recent]):.1f}",
                                         act=f"{np.mean([r['actions'] for r in recent]):.1f}")
-                    if state["episodes"] % c.validate_every == 0:
+                    # The actor learns only once the demonstrations are over.
+                    if (state["episodes"] % c.validate_every == 0
+                            and state["episodes"] > c.demo_episodes):
                         tv = time.perf_counter()
                         policy = policy_now()
                         s = summarize(run_scenarios(val_env, policy, "validation",
