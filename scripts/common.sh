@@ -14,8 +14,12 @@ DEB_PACKAGES=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-de
 
 # Training settings for a budget of minutes instead of the paper's 30,000 episodes, chosen by
 # measurement (docs/results.md): 8 envs per step with one update per 8 env steps, a lower initial
-# temperature and a stronger priority penalty.
-SHORT_BUDGET_TRAIN_ARGS="--num-envs 8 --update-every 8 --init-alpha 0.1 --torch-threads 2 --param reward.priority=-0.1"
+# temperature; each agent's own reward with stronger priority and drift terms; and a start from
+# 400 episodes of the MVP resolver (cloned, then kept near by a cloning term).
+SHORT_BUDGET_TRAIN_ARGS="--num-envs 8 --update-every 8 --init-alpha 0.1 --torch-threads 2 \
+--param reward.individual=1 --param reward.priority=-0.2 --param reward.drift=-0.3 \
+--demo-policy mvp --demo-episodes 400 --bc-updates 10000 --critic-warmup-updates 3000 \
+--bc-weight 10"
 
 log() { printf '\n==> %s\n' "$*"; }
 
