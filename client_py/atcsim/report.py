@@ -77,7 +77,9 @@ Trained SA (M = 15, N = 4, individual termination) for {a.minutes} minutes of wa
 ({summary['episodes']} episodes, {summary['env_steps']} env steps, {summary['updates']} SAC
 updates at {summary['ms_per_update']:.1f} ms each, torch {summary['torch']} with
 {summary['torch_threads']} threads; {100 * summary['share_stepping_envs']:.1f}% of the wall time
-stepping environments, {100 * summary['share_updating']:.1f}% updating). Evaluated the best
+stepping environments, {100 * summary['share_updating']:.1f}% updating,
+{100 * summary['share_cloning_and_warmup']:.1f}% cloning demonstrations and warming the critics
+up). Evaluated the best
 validated model ({os.path.basename(best)}) on the first {a.scenarios} `test` scenarios of each
 size, beside the MVP conflict resolver (the classical yardstick, run by the server) and the
 no-action baseline on the same scenarios. Total time {elapsed / 60:.1f} min.

@@ -332,3 +332,20 @@ def test_a_model_of_another_kind_or_env_is_refused_naming_which(server, tmp_path
                           "PA", "--endpoint", server.endpoint, "--scenarios", "2"],
                          capture_output=True, text=True)
     assert out.returncode == 2 and "trained on env SA, not PA" in out.stderr
+
+
+def test_the_report_trains_from_demonstrations_evaluates_and_writes(tmp_path):
+    out = tmp_path / "report"
+    args = ("--hidden 16 --layers 1 --batch-size 16 --num-envs 2 --validate-every 1 "
+            "--validation-scenarios 1 --demo-policy mvp --demo-episodes 2 --bc-updates 5 "
+            "--critic-warmup-updates 2 --bc-weight 1")
+    run = subprocess.run([sys.executable, "-m", "atcsim.report", "--minutes", "0.1",
+                          "--scenarios", "2", "--out", str(out), "--train-args", args],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    report = (out / "report.md").read_text()
+    for line in ("| 15 | model |", "| 15 | mvp |", "| 15 | no action |",
+                 "cloning demonstrations"):
+        assert line in report
+    rows = list(csv.DictReader(open(out / "run" / "train.csv")))
+    assert len(rows) > 2  # past the two demonstrated episodes

@@ -273,7 +273,7 @@ class Trainer:
                 if not demonstrating and state["learning_from_step"] is None:
                     t3 = time.perf_counter()
                     self._learn_from_demonstrations(sac, buffer, spec, rng)
-                    timing["update"] += time.perf_counter() - t3
+                    timing["demonstrations"] = time.perf_counter() - t3
                     state["learning_from_step"] = state["env_steps"]
                 if demonstrating:
                     actions = venv.policy_actions(c.demo_policy)
@@ -362,6 +362,7 @@ class Trainer:
             "share_updating": timing["update"] / total,
             "share_acting": timing["act"] / total,
             "share_validating": timing["validate"] / total,
+            "share_cloning_and_warmup": timing.get("demonstrations", 0.0) / total,
             "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
             "best": state["best"],
         }
