@@ -11,16 +11,14 @@ namespace {
 // Who turns at a pair's instructions: the first aircraft, the second, or the two alternately.
 enum class Turner { kFirst, kSecond, kAlternateFirst, kAlternateSecond };
 
-// Intrusions of the pair `scenario` (two aircraft) when instruction t < k turns aircraft
-// `turner(t)` by its direction times max_turn_deg at the start of env step t. Stops at the first
-// intrusion when stop_at_first.
-int64_t FlyPair(const EnvConfig& config, const Scenario& pair, Turner turner, int k,
-                const double direction[2], bool stop_at_first) {
+// Whether the pair `pair` (two aircraft) stays apart for the whole episode when instruction
+// t < k turns aircraft `turner(t)` by its direction times max_turn_deg at the start of env step t.
+bool KeepsApart(const EnvConfig& config, const Scenario& pair, Turner turner, int k,
+                const double direction[2]) {
   Simulator sim(config.sim);
-  if (!sim.Reset(pair).ok()) return 1;
+  if (!sim.Reset(pair).ok()) return false;
   const int64_t total = std::lround(config.max_time_s / config.sim.substep_s);
   const int per_step = config.substeps_per_step();
-  int64_t intrusions = 0;
   for (int64_t s = 0; s < total && sim.num_present() > 0; ++s) {
     const int64_t t = s / per_step;
     if (s % per_step == 0 && t < k) {
@@ -41,10 +39,9 @@ int64_t FlyPair(const EnvConfig& config, const Scenario& pair, Turner turner, in
       }
       if (sim.present(who)) sim.Turn(who, direction[who] * config.max_turn_deg);
     }
-    intrusions += sim.Advance();
-    if (stop_at_first && intrusions > 0) break;
+    if (sim.Advance() > 0) return false;
   }
-  return intrusions;
+  return true;
 }
 
 bool SomeManoeuvreSeparates(const EnvConfig& config, const Scenario& pair) {
@@ -55,9 +52,7 @@ bool SomeManoeuvreSeparates(const EnvConfig& config, const Scenario& pair) {
       for (double d1 : {-1.0, 1.0}) {
         const double direction[2] = {d0, d1};
         for (int k = 1; k <= kMaxInstructions; ++k) {
-          if (FlyPair(config, pair, turner, k, direction, /*stop_at_first=*/true) == 0) {
-            return true;
-          }
+          if (KeepsApart(config, pair, turner, k, direction)) return true;
         }
       }
     }
