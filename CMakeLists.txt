@@ -85,6 +85,7 @@ add_library(atcsim_env
   server/env/env.cc
   server/env/env_config.cc
   server/env/floor.cc
+  server/env/geometric.cc
   server/env/mvp.cc
   server/env/observation.cc
   server/env/priority_filter.cc
@@ -129,7 +130,7 @@ if(ATCSIM_BUILD_TESTS)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test core/status_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
-      env/env_test env/floor_test env/mvp_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/cached_pid_test service/codec_test service/log_test
+      env/env_test env/floor_test env/geometric_test env/mvp_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/cached_pid_test service/codec_test service/log_test
       service/service_test service/shared_memory_test service/server_test service/step_wire_test
       tools/flags_test)
     string(REPLACE "/" "_" target ${name})

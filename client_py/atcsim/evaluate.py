@@ -1,6 +1,7 @@
 """python -m atcsim.evaluate: a saved model (or --policy mvp, the Modified Voltage Potential
-resolver the server runs, or --policy none, the no-action baseline) on the test scenario sets,
-batched through vector_env, beside the no-action baseline.
+resolver the server runs, --policy geometric, its geometric resolver, or --policy none, the
+no-action baseline) on the test scenario sets, batched through vector_env, beside the no-action
+baseline.
 
     python -m atcsim.evaluate --model runs/sa/best/model_ep001230.pt --aircraft 10,15,20
     python -m atcsim.evaluate --policy mvp --env SA --scenarios 100
@@ -65,12 +66,12 @@ def evaluate(env_config: Dict, policy, counts: Sequence[int], scenarios: int,
 
 
 def format_table(result: Dict, policy_name: str = "model") -> str:
-    """A Markdown table of mean ± std per aircraft count: the policy, then MVP where the result
-    has it, then the baseline."""
+    """A Markdown table of mean ± std per aircraft count: the policy, then the resolvers where
+    the result has them, then the baseline."""
     out = ["| M | policy | intrusions | actions / aircraft | distance overhead | exited |",
            "|---|---|---|---|---|---|"]
     for line in result["table"]:
-        for name in dict.fromkeys((policy_name, "mvp", "none")):
+        for name in dict.fromkeys((policy_name, "mvp", "geometric", "none")):
             if name not in line:
                 continue
             s = line[name]
@@ -86,8 +87,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m atcsim.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", help="a saved model (.pt)")
-    p.add_argument("--policy", choices=["model", "mvp", "none"], default="model",
-                   help="mvp: the MVP conflict resolver, beside no action; none: no action only")
+    p.add_argument("--policy", choices=["model", "mvp", "geometric", "none"], default="model",
+                   help="mvp: the MVP conflict resolver, geometric: the smallest fixed turn that "
+                        "clears the conflict, each beside no action; none: no action only")
     p.add_argument("--env", default=None, help="env (default: the model's, else SA)")
     p.add_argument("--neighbours", type=int, default=None)
     p.add_argument("--termination", default=None)
@@ -112,14 +114,14 @@ def main(argv=None) -> int:
         env_config = policy.env_config_any_size()
     elif a.model:
         p.error(f"--model goes with --policy model, not {a.policy}")
-    elif a.policy == "mvp":
-        policy = "mvp"
+    elif a.policy in ("mvp", "geometric"):
+        policy = a.policy
     for key, value in (("env", a.env), ("num_neighbours", a.neighbours),
                        ("termination", a.termination)):
         if value is not None:
             env_config[key] = value
     counts = [int(x) for x in a.aircraft.split(",")]
-    name = "mvp" if a.policy == "mvp" else "model"
+    name = a.policy if a.policy in ("mvp", "geometric") else "model"
     try:
         result = evaluate(env_config, policy, counts, a.scenarios, a.endpoint, a.batch,
                           policy_name=name)

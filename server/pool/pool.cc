@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "server/core/rng.h"
+#include "server/env/geometric.h"
 #include "server/env/mvp.h"
 
 namespace atcsim {
@@ -231,14 +232,15 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
 }
 
 const std::vector<std::string>& PolicyNames() {
-  static const std::vector<std::string> kNames = {"mvp"};
+  static const std::vector<std::string> kNames = {"mvp", "geometric"};
   return kNames;
 }
 
 Status Pool::PolicyActions(const std::vector<uint32_t>& env_ids, const std::string& policy,
                            std::vector<float>* out) const {
-  if (policy != "mvp") {
-    return FieldError(StatusCode::kNotFound, "policy", policy, "unknown policy; known: mvp");
+  if (policy != "mvp" && policy != "geometric") {
+    return FieldError(StatusCode::kNotFound, "policy", policy,
+                      "unknown policy; known: mvp, geometric");
   }
   std::vector<uint32_t> ids;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
@@ -253,9 +255,13 @@ Status Pool::PolicyActions(const std::vector<uint32_t>& env_ids, const std::stri
   }
   const size_t per_env = static_cast<size_t>(spec().num_agents) * spec().action_dim;
   out->resize(ids.size() * per_env);
-  const MvpConfig config;
   for (size_t b = 0; b < ids.size(); ++b) {
-    MvpJointAction(*envs_[ids[b]], config, out->data() + b * per_env);
+    float* actions = out->data() + b * per_env;
+    if (policy == "mvp") {
+      MvpJointAction(*envs_[ids[b]], MvpConfig{}, actions);
+    } else {
+      GeometricJointAction(*envs_[ids[b]], GeometricConfig{}, actions);
+    }
   }
   return Status::Ok();
 }

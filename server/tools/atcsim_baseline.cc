@@ -9,6 +9,7 @@
 
 #include "server/env/env.h"
 #include "server/env/floor.h"
+#include "server/env/geometric.h"
 #include "server/env/mvp.h"
 #include "server/tools/flags.h"
 #include "server/tools/run_episode.h"
@@ -37,11 +38,19 @@ int Fail(const Status& s) {
   return 2;
 }
 
-// Runs one episode from the env's reset state under the named policy ("none" or "mvp").
-void RunEpisode(Env* env, bool mvp, const MvpConfig& mvp_config, OwnedBuffers* buffers) {
+// The resolvers' settings, and which one acts ("none", "mvp" or "geometric").
+struct PolicyChoice {
+  std::string name;
+  MvpConfig mvp;
+  GeometricConfig geometric;
+};
+
+// Runs one episode from the env's reset state under the chosen policy.
+void RunEpisode(Env* env, const PolicyChoice& policy, OwnedBuffers* buffers) {
   std::vector<float> actions = NoActionJoint(env->spec());
   while (!env->episode_over()) {
-    if (mvp) MvpJointAction(*env, mvp_config, actions.data());
+    if (policy.name == "mvp") MvpJointAction(*env, policy.mvp, actions.data());
+    if (policy.name == "geometric") GeometricJointAction(*env, policy.geometric, actions.data());
     env->Step(actions.data(), buffers->view());
   }
 }
@@ -53,7 +62,8 @@ int Main(int argc, char** argv) {
       "                       [--scenarios 1000]");
   flags.Define("env", "SA", "environment: SA, PA, PL5, PL20 or RE");
   flags.Define("policy", "none",
-               "none (no action) or mvp (the Modified Voltage Potential resolver)");
+               "none (no action), mvp (the Modified Voltage Potential resolver) or geometric "
+               "(the smallest fixed turn that clears the conflict)");
   const MvpConfig mvp_defaults;
   flags.Define("mvp-lookahead-s", std::to_string(mvp_defaults.lookahead_s),
                "MVP: conflicts are predicted this far ahead");
@@ -61,6 +71,11 @@ int Main(int argc, char** argv) {
                "MVP: the protected zone is the separation minimum times this");
   flags.Define("mvp-min-turn-deg", std::to_string(mvp_defaults.min_turn_deg),
                "MVP: smaller heading changes are not instructed");
+  const GeometricConfig geometric_defaults;
+  flags.Define("geometric-lookahead-s", std::to_string(geometric_defaults.lookahead_s),
+               "geometric: conflicts are predicted this far ahead");
+  flags.Define("geometric-margin", std::to_string(geometric_defaults.margin),
+               "geometric: the protected zone is the separation minimum times this");
   flags.Define("floor", "false",
                "true: also count the pairs that conflict with no action and, of them, those no "
                "tried manoeuvre separates (the floor of unavoidable intrusions)");
@@ -76,19 +91,31 @@ int Main(int argc, char** argv) {
   Status s = MakeEnvConfig(flags.Get("env"), &base);
   if (!s.ok()) return Fail(s);
   const std::string& policy = flags.Get("policy");
-  if (policy != "none" && policy != "mvp") {
-    return Fail(InvalidField("--policy", policy, "must be none or mvp"));
+  if (policy != "none" && policy != "mvp" && policy != "geometric") {
+    return Fail(InvalidField("--policy", policy, "must be none, mvp or geometric"));
   }
-  const bool mvp = policy == "mvp";
+  PolicyChoice choice;
+  choice.name = policy;
+  MvpConfig& mvp_config = choice.mvp;
+  GeometricConfig& geometric_config = choice.geometric;
   if (flags.Get("floor") != "true" && flags.Get("floor") != "false") {
     return Fail(InvalidField("--floor", flags.Get("floor"), "must be true or false"));
   }
   const bool floor = flags.Get("floor") == "true";
-  MvpConfig mvp_config;
   if (!(s = flags.GetDouble("mvp-lookahead-s", &mvp_config.lookahead_s)).ok() ||
       !(s = flags.GetDouble("mvp-margin", &mvp_config.margin)).ok() ||
-      !(s = flags.GetDouble("mvp-min-turn-deg", &mvp_config.min_turn_deg)).ok()) {
+      !(s = flags.GetDouble("mvp-min-turn-deg", &mvp_config.min_turn_deg)).ok() ||
+      !(s = flags.GetDouble("geometric-lookahead-s", &geometric_config.lookahead_s)).ok() ||
+      !(s = flags.GetDouble("geometric-margin", &geometric_config.margin)).ok()) {
     return Fail(s);
+  }
+  if (!(geometric_config.lookahead_s > 0 && std::isfinite(geometric_config.lookahead_s))) {
+    return Fail(InvalidField("--geometric-lookahead-s", geometric_config.lookahead_s,
+                             "must be finite and > 0"));
+  }
+  if (!(geometric_config.margin >= 1 && std::isfinite(geometric_config.margin))) {
+    return Fail(
+        InvalidField("--geometric-margin", geometric_config.margin, "must be finite and >= 1"));
   }
   if (!(mvp_config.lookahead_s > 0 && std::isfinite(mvp_config.lookahead_s))) {
     return Fail(
@@ -115,7 +142,7 @@ int Main(int argc, char** argv) {
     if (!(s = Env::Create(base, &env)).ok()) return Fail(s);
     OwnedBuffers buffers(env->spec());
     if (!(s = env->ResetToScenario(scenario, buffers.view())).ok()) return Fail(s);
-    RunEpisode(env.get(), mvp, mvp_config, &buffers);
+    RunEpisode(env.get(), choice, &buffers);
     const EpisodeMetrics& m = env->metrics();
     std::printf("intrusions=%lld actions=%lld distance_overhead=%.6f steps=%d exited=%d/%d\n",
                 static_cast<long long>(m.intrusions), static_cast<long long>(m.actions),
@@ -139,8 +166,10 @@ int Main(int argc, char** argv) {
            "exited\n";
   }
   std::printf("%s: env=%s set=%s scenarios=%lld per count\n",
-              mvp ? "MVP resolver" : "no-action baseline", flags.Get("env").c_str(),
-              flags.Get("set").c_str(), scenarios);
+              policy == "mvp"         ? "MVP resolver"
+              : policy == "geometric" ? "geometric resolver"
+                                      : "no-action baseline",
+              flags.Get("env").c_str(), flags.Get("set").c_str(), scenarios);
   std::printf("%4s %22s %18s %22s %10s %8s\n", "M", "intrusions (mean±sd)", "actions/aircraft",
               "distance overhead", "exited", "steps");
   std::string floor_table;
@@ -167,7 +196,7 @@ int Main(int argc, char** argv) {
         unresolved.Add(f.unresolved_pairs);
         unresolved_intrusions.Add(static_cast<double>(f.unresolved_intrusions));
       }
-      RunEpisode(env.get(), mvp, mvp_config, &buffers);
+      RunEpisode(env.get(), choice, &buffers);
       const EpisodeMetrics& m = env->metrics();
       intrusions.Add(m.intrusions);
       actions.Add(static_cast<double>(m.actions) / m.num_aircraft);

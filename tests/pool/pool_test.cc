@@ -7,6 +7,7 @@
 #include <map>
 
 #include "server/core/rng.h"
+#include "server/env/geometric.h"
 #include "server/env/mvp.h"
 #include "server/tools/run_episode.h"
 
@@ -204,7 +205,7 @@ TEST_CASE("The state is each env's aircraft x, y, heading and presence, in reque
   CHECK(absent_seen > 0);  // the flags were seen both ways
 }
 
-TEST_CASE("PolicyActions gives each named env's MVP joint action, in request order") {
+TEST_CASE("PolicyActions gives each named env's resolver joint action, in request order") {
   ThreadPool tp(1);
   std::unique_ptr<Pool> pool;
   REQUIRE(Pool::Create(Config("SA", 12), 3, {}, 4, false, &pool).ok());
@@ -226,6 +227,11 @@ TEST_CASE("PolicyActions gives each named env's MVP joint action, in request ord
       CHECK(std::equal(want.begin(), want.end(), actions.begin() + b * 12 * 2));
       for (int i = 0; i < 12; ++i) acted |= want[2 * i] >= 0;
     }
+    std::vector<float> geometric;
+    REQUIRE(pool->PolicyActions({1}, "geometric", &geometric).ok());
+    std::vector<float> want(12 * 2);
+    GeometricJointAction(pool->env(1), GeometricConfig{}, want.data());
+    CHECK(geometric == want);
     const std::vector<float> none = NoActionJoint(pool->spec());
     std::vector<float> all;
     for (int e = 0; e < 3; ++e) all.insert(all.end(), none.begin(), none.end());

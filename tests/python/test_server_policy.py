@@ -34,7 +34,7 @@ def test_bad_policy_requests_are_refused_by_name(server):
     with pytest.raises(AtcsimError, match="env 0 has not been reset"):
         env.policy_actions("mvp")
     env.reset()
-    with pytest.raises(AtcsimError, match="policy=voltage: unknown policy; known: mvp"):
+    with pytest.raises(AtcsimError, match="policy=voltage: unknown policy; known: mvp, geometric"):
         env.policy_actions("voltage")
     with pytest.raises(AtcsimError, match="env_ids"):
         env.policy_actions("mvp", env_ids=[5])

@@ -132,8 +132,9 @@ TEST_CASE("A policy request returns the server-side policy's actions and changes
   v1::Request hello = NewRequest();
   hello.mutable_hello();
   const v1::Response hi = Call(&service, hello);
-  REQUIRE(hi.hello().policies_size() == 1);
+  REQUIRE(hi.hello().policies_size() == 2);
   CHECK(hi.hello().policies(0) == "mvp");
+  CHECK(hi.hello().policies(1) == "geometric");
   CHECK(Advertises(&service, "policies"));
   const uint64_t pool = Call(&service, MakeRequest("SA", 6, 3)).make().pool_id();
   v1::Request policy = NewRequest();
@@ -161,7 +162,7 @@ TEST_CASE("A policy request returns the server-side policy's actions and changes
   const v1::Response unknown = Call(&service, policy);
   CHECK(unknown.status().code() == v1::NOT_FOUND);
   CHECK(unknown.status().field() == "policy");
-  CHECK(unknown.status().message() == "policy=bluesky: unknown policy; known: mvp");
+  CHECK(unknown.status().message() == "policy=bluesky: unknown policy; known: mvp, geometric");
   policy.mutable_policy()->set_policy("mvp");
   policy.mutable_policy()->set_pool_id(pool + 7);
   CHECK(Call(&service, policy).status().code() == v1::NOT_FOUND);
