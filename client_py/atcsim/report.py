@@ -52,10 +52,11 @@ def main(argv=None) -> int:
         policy = Policy.load(best)
         env_config = policy.env_config_any_size()
         result = evaluate(env_config, policy, [10, 15, 20], a.scenarios, server.endpoint)
-        mvp = evaluate(env_config, "mvp", [10, 15, 20], a.scenarios, server.endpoint,
-                       baseline=False, policy_name="mvp")
-        for line, mvp_line in zip(result["table"], mvp["table"]):
-            line["mvp"] = mvp_line["mvp"]
+        for name in ("mvp", "geometric"):
+            resolver = evaluate(env_config, name, [10, 15, 20], a.scenarios, server.endpoint,
+                                baseline=False, policy_name=name)
+            for line, resolver_line in zip(result["table"], resolver["table"]):
+                line[name] = resolver_line[name]
         with open(os.path.join(a.out, "evaluation.json"), "w") as f:
             json.dump(result["table"], f, indent=1)
         training_curves({"SA M=15 N=4": run_dir}, os.path.join(a.out, "training_curves.png"))
@@ -81,8 +82,8 @@ stepping environments, {100 * summary['share_updating']:.1f}% updating,
 {100 * summary['share_cloning_and_warmup']:.1f}% cloning demonstrations and warming the critics
 up). Evaluated the best
 validated model ({os.path.basename(best)}) on the first {a.scenarios} `test` scenarios of each
-size, beside the MVP conflict resolver (the classical yardstick, run by the server) and the
-no-action baseline on the same scenarios. Total time {elapsed / 60:.1f} min.
+size, beside the two conflict resolvers the server runs (MVP, the classical yardstick, and the
+geometric resolver) and the no-action baseline on the same scenarios. Total time {elapsed / 60:.1f} min.
 
 {format_table(result)}
 

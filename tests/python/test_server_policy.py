@@ -43,15 +43,16 @@ def test_bad_policy_requests_are_refused_by_name(server):
     env.close()
 
 
-@pytest.mark.parametrize("name", ["SA", "PL5"])
-def test_evaluate_with_mvp_gives_what_the_cpp_tool_gives(server, name):
-    ours = evaluate({"env": name}, "mvp", [10], 6, server.endpoint, batch=4,
-                    policy_name="mvp")["table"][0]["mvp"]
-    out = subprocess.run([str(BUILD / "atcsim-baseline"), "--env", name, "--policy", "mvp",
+@pytest.mark.parametrize("name,resolver", [("SA", "mvp"), ("PL5", "mvp"), ("SA", "geometric"),
+                                           ("PL5", "geometric")])
+def test_evaluate_with_a_resolver_gives_what_the_cpp_tool_gives(server, name, resolver):
+    ours = evaluate({"env": name}, resolver, [10], 6, server.endpoint, batch=4,
+                    policy_name=resolver)["table"][0][resolver]
+    out = subprocess.run([str(BUILD / "atcsim-baseline"), "--env", name, "--policy", resolver,
                           "--aircraft", "10", "--scenarios", "6", "--csv", "/dev/stdout"],
                          capture_output=True, text=True, check=True).stdout
     rows = list(csv.DictReader(line for line in out.splitlines() if "," in line))
-    assert len(rows) == 6 and {r["policy"] for r in rows} == {"mvp"}
+    assert len(rows) == 6 and {r["policy"] for r in rows} == {resolver}
     assert ours["intrusions"] == pytest.approx(np.mean([int(r["intrusions"]) for r in rows]))
     assert ours["actions_per_aircraft"] == pytest.approx(
         np.mean([int(r["actions"]) / 10 for r in rows]))
