@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demo-policy", default=d.demo_policy,
                    help="server-side policy that plays the first --demo-episodes, e.g. mvp")
     p.add_argument("--demo-episodes", type=int, default=d.demo_episodes)
+    p.add_argument("--demo-labels", action="store_true",
+                   help="label the learner's own transitions with --demo-policy's actions at "
+                        "the same states, for the cloning term (DAgger's queries)")
     p.add_argument("--bc-updates", type=int, default=d.bc_updates,
                    help="cloning steps of the actor on the demonstrations")
     p.add_argument("--critic-warmup-updates", type=int, default=d.critic_warmup_updates,
@@ -76,7 +79,8 @@ def config_from_args(a) -> TrainConfig:
                        checkpoint_every=a.checkpoint_every,
                        checkpoint_replay=not a.no_checkpoint_replay,
                        torch_threads=a.torch_threads, demo_policy=a.demo_policy,
-                       demo_episodes=a.demo_episodes, bc_updates=a.bc_updates,
+                       demo_episodes=a.demo_episodes, demo_labels=a.demo_labels,
+                       bc_updates=a.bc_updates,
                        critic_warmup_updates=a.critic_warmup_updates, sac=sac)
 
 

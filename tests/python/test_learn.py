@@ -29,11 +29,29 @@ def test_replay_buffer_wraps_around():
               np.zeros(n))
     assert len(b) == 5
     assert sorted(b.rew.tolist()) == [0, 1, 1, 2, 2]  # the oldest entry was overwritten
-    obs, act, rew, nxt, done, demo = b.sample(64, np.random.default_rng(0))
+    obs, act, rew, nxt, done, demo, label = b.sample(64, np.random.default_rng(0))
     assert obs.shape == (64, 2) and set(rew.tolist()) <= {0.0, 1.0, 2.0}
+    assert not demo.any()
     c = ReplayBuffer(5, 2, 1)
     c.load_state_dict(b.state_dict())
     assert np.array_equal(c.obs, b.obs) and c.pos == b.pos
+
+
+def test_replay_buffer_labels_demonstrations_and_labelled_transitions():
+    b = ReplayBuffer(6, 2, 1)
+    zeros = np.zeros((2, 2), np.float32)
+    b.add(zeros, np.full((2, 1), 0.5, np.float32), np.zeros(2), zeros, np.zeros(2))
+    b.add(zeros, np.full((2, 1), 0.25, np.float32), np.ones(2), zeros, np.zeros(2), demo=True)
+    b.add(zeros, np.full((2, 1), -1, np.float32), np.full(2, 2), zeros, np.zeros(2),
+          label=np.full((2, 1), 0.75, np.float32))
+    assert b.demo[:6].tolist() == [0, 0, 1, 1, 1, 1]
+    assert b.label[2:6, 0].tolist() == [0.25, 0.25, 0.75, 0.75]  # its own action, or the label
+    c = ReplayBuffer(6, 2, 1)
+    c.load_state_dict(b.state_dict())
+    assert np.array_equal(c.label[:6], b.label[:6])
+    old = {k: v for k, v in b.state_dict().items() if k != "label"}
+    c.load_state_dict(old)  # a checkpoint from before labels: a demonstration's is its action
+    assert np.array_equal(c.label[:6], c.act[:6])
 
 
 def test_normalizer_keeps_flags_and_ignores_missing_neighbours():
@@ -255,13 +273,38 @@ def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, 
     first_two = sum(int(r["steps"]) for r in rows[:2])
     assert 0 < demo.sum() < len(demo) and demo[:demo.argmin()].all()
     assert demo.argmin() <= first_two * 6
-    with pytest.raises(ValueError, match="needs demo_policy"):
+    with pytest.raises(ValueError, match="demo_episodes needs demo_policy"):
         Trainer(TrainConfig(demo_episodes=5), str(tmp_path / "x"), endpoint=server.endpoint)
+    with pytest.raises(ValueError, match="demo_labels needs demo_policy"):
+        Trainer(TrainConfig(demo_labels=True), str(tmp_path / "x"), endpoint=server.endpoint)
     with pytest.raises(atcsim.AtcsimError, match="mvp"):  # the error names the choices
         Trainer(TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=1,
                             normalizer_episodes=1, params=params, demo_policy="nope",
                             demo_episodes=1), str(tmp_path / "y"), endpoint=server.endpoint,
                 progress=False).run()
+
+
+def test_with_demo_labels_the_learner_s_transitions_carry_the_demonstrator_s_actions(
+        server, tmp_path):
+    config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=4,
+                         validate_every=100, normalizer_episodes=1, params={"max_time_s": 100},
+                         demo_policy="mvp", demo_episodes=2, demo_labels=True,
+                         sac=SACConfig(hidden=16, layers=1, batch_size=16, bc_weight=1.0,
+                                       random_steps=10_000))
+    out = tmp_path / "run"
+    Trainer(config, str(out), endpoint=server.endpoint, progress=False).run()
+    replay = torch.load(out / "checkpoint.pt", weights_only=False)["replay"]
+    assert replay["demo"].all()  # every transition is labelled
+    rows = list(csv.DictReader(open(out / "train.csv")))
+    first_two = sum(int(r["steps"]) for r in rows[:2])
+    own = slice(first_two * 6, None)  # past the demonstrations (at most 6 agents a step)
+    act, label = replay["act"][own], replay["label"][own]
+    assert len(act) > 0
+    # The learner acted at random; the labels are MVP's: mostly no action, some turns.
+    assert not np.array_equal(act, label)
+    idle = np.all(label == np.array([-1, 0], np.float32), axis=1)
+    assert 0.5 < idle.mean() < 1
+    assert np.array_equal(replay["label"][:replay["demo"].size][:10], replay["act"][:10])
 
 
 def test_a_saved_model_reloads_to_the_same_actions(tmp_path):
@@ -337,14 +380,14 @@ def test_a_model_of_another_kind_or_env_is_refused_naming_which(server, tmp_path
 def test_the_report_trains_from_demonstrations_evaluates_and_writes(tmp_path):
     out = tmp_path / "report"
     args = ("--hidden 16 --layers 1 --batch-size 16 --num-envs 2 --validate-every 1 "
-            "--validation-scenarios 1 --demo-policy mvp --demo-episodes 2 --bc-updates 5 "
+            "--validation-scenarios 1 --demo-policy geometric --demo-episodes 2 --bc-updates 5 "
             "--critic-warmup-updates 2 --bc-weight 1")
     run = subprocess.run([sys.executable, "-m", "atcsim.report", "--minutes", "0.1",
                           "--scenarios", "2", "--out", str(out), "--train-args", args],
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     report = (out / "report.md").read_text()
-    for line in ("| 15 | model |", "| 15 | mvp |", "| 15 | no action |",
+    for line in ("| 15 | model |", "| 15 | mvp |", "| 15 | geometric |", "| 15 | no action |",
                  "cloning demonstrations"):
         assert line in report
     rows = list(csv.DictReader(open(out / "run" / "train.csv")))

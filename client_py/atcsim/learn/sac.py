@@ -25,8 +25,8 @@ class SACConfig:
     update_every: int = 2        # one update per this many env steps
     init_alpha: float = 1.0
     target_entropy_scale: float = 1.0  # target entropy = -scale * action_dim
-    # Behaviour cloning on demonstrated transitions: this weight times the mean squared distance
-    # between the actor's deterministic action and the demonstrated one, over the batch.
+    # Behaviour cloning on labelled transitions: this weight times the mean squared distance
+    # between the actor's deterministic action and the demonstrator's, over the batch.
     bc_weight: float = 0.0
 
 
@@ -146,11 +146,12 @@ class SAC:
         self.optimizer.step()
         return loss.item()
 
-    def update(self, obs, act, rew, next_obs, done, demo=None,
+    def update(self, obs, act, rew, next_obs, done, demo=None, label=None,
                learn_actor: bool = True) -> Dict[str, float]:
-        """One gradient step on a mini-batch; returns the losses. ``demo`` (1 for a
-        demonstrated transition, else 0) selects where the behaviour-cloning term applies.
-        Without learn_actor only the critics learn (the actor and temperature stay)."""
+        """One gradient step on a mini-batch; returns the losses. ``demo`` (1 for a transition
+        with a demonstrator's action, else 0) selects where the behaviour-cloning term applies,
+        toward ``label`` (default: the transition's own action). Without learn_actor only the
+        critics learn (the actor and temperature stay)."""
         obs, act, next_obs = (torch.as_tensor(x) for x in (obs, act, next_obs))
         rew, done = torch.as_tensor(rew), torch.as_tensor(done)
         alpha = self.log_alpha.exp().detach()
@@ -172,7 +173,8 @@ class SAC:
         actor_loss = (alpha * logp - q).mean()
         if c.bc_weight > 0 and demo is not None:
             demo = torch.as_tensor(demo)
-            bc = ((torch.tanh(mean) - act).square().sum(-1) * demo).mean()
+            target = act if label is None else torch.as_tensor(label)
+            bc = ((torch.tanh(mean) - target).square().sum(-1) * demo).mean()
             actor_loss = actor_loss + c.bc_weight * bc
         alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
         self.optimizer.zero_grad(set_to_none=True)

@@ -49,8 +49,11 @@ class TrainConfig:
     # "mvp") with no updates; their transitions enter the replay buffer marked (SACConfig.
     # bc_weight). Then bc_updates cloning steps of the actor (half of each batch from the
     # transitions where the demonstrator acts) and critic_warmup_updates of the critics alone.
+    # With demo_labels the learner's own transitions are labelled too, with the demonstrator's
+    # action at the same state (DAgger's queries), so the cloning term applies to them as well.
     demo_policy: str = ""
     demo_episodes: int = 0
+    demo_labels: bool = False
     bc_updates: int = 0
     critic_warmup_updates: int = 0
     sac: SACConfig = field(default_factory=SACConfig)
@@ -156,9 +159,9 @@ class Trainer:
         for name in ("demo_episodes", "bc_updates", "critic_warmup_updates"):
             if getattr(config, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
-        if config.demo_episodes > 0 and not config.demo_policy:
-            raise ValueError("demo_episodes > 0 needs demo_policy (a server-side policy, e.g. "
-                             "'mvp')")
+        for name in ("demo_episodes", "demo_labels"):
+            if getattr(config, name) and not config.demo_policy:
+                raise ValueError(f"{name} needs demo_policy (a server-side policy, e.g. 'mvp')")
         self.config = config
         self.out_dir = out_dir
         self.progress = progress
@@ -194,12 +197,12 @@ class Trainer:
         c = self.config
         demo = np.flatnonzero(buffer.demo[:len(buffer)])
         if c.bc_updates > 0 and len(demo):
-            acts = np.abs(buffer.act[demo] - spec.no_action()).max(-1) > 1e-6
+            acts = np.abs(buffer.label[demo] - spec.no_action()).max(-1) > 1e-6
             groups = [g for g in (demo[acts], demo[~acts]) if len(g)]
             half = c.sac.batch_size // len(groups)
             for _ in range(c.bc_updates):
                 idx = np.concatenate([g[rng.integers(0, len(g), half)] for g in groups])
-                sac.clone(buffer.obs[idx], buffer.act[idx])
+                sac.clone(buffer.obs[idx], buffer.label[idx])
         for _ in range(c.critic_warmup_updates if len(buffer) else 0):
             sac.update(*buffer.sample(c.sac.batch_size, rng), learn_actor=False)
 
@@ -275,9 +278,12 @@ class Trainer:
                     self._learn_from_demonstrations(sac, buffer, spec, rng)
                     timing["demonstrations"] = time.perf_counter() - t3
                     state["learning_from_step"] = state["env_steps"]
+                labels = None
                 if demonstrating:
                     actions = venv.policy_actions(c.demo_policy)
                 elif active.any():
+                    if c.demo_labels:
+                        labels = venv.policy_actions(c.demo_policy)
                     if state["env_steps"] < c.sac.random_steps:
                         actions[active] = rng.uniform(-1, 1, (int(active.sum()), spec.action_dim))
                     else:
@@ -290,7 +296,8 @@ class Trainer:
                 m = info["active"]
                 # Truncation is not terminal: the learner bootstraps through it.
                 buffer.add(norm[m], actions[m], rew[m], normalizer(next_obs)[m],
-                           term[m].astype(np.float32), demo=demonstrating)
+                           term[m].astype(np.float32), demo=demonstrating,
+                           label=None if labels is None else labels[m])
                 state["env_steps"] += c.num_envs
                 t3 = time.perf_counter()
                 learned = state["env_steps"] - (state["learning_from_step"] or 0)
