@@ -83,7 +83,8 @@ stepping environments, {100 * summary['share_updating']:.1f}% updating,
 up). Evaluated the best
 validated model ({os.path.basename(best)}) on the first {a.scenarios} `test` scenarios of each
 size, beside the two conflict resolvers the server runs (MVP, the classical yardstick, and the
-geometric resolver) and the no-action baseline on the same scenarios. Total time {elapsed / 60:.1f} min.
+geometric resolver) and the no-action baseline on the same scenarios. Total time
+{elapsed / 60:.1f} min.
 
 {format_table(result)}
 
