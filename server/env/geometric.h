@@ -1,7 +1,7 @@
 // A geometric conflict resolver: straight-line closest-approach prediction, and for an aircraft
 // in conflict the smallest of a few fixed turns that clears it. Through SA's filter it gives one
 // instruction a step to the most urgent conflict. It needs fewer instructions than MVP, whose
-// small resolution vectors need correcting, and so is the learner's demonstrator.
+// small resolution vectors need correcting: a second yardstick, and a demonstrator.
 #ifndef ATCSIM_SERVER_ENV_GEOMETRIC_H_
 #define ATCSIM_SERVER_ENV_GEOMETRIC_H_
 

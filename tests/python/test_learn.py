@@ -304,7 +304,8 @@ def test_with_demo_labels_the_learner_s_transitions_carry_the_demonstrator_s_act
     assert not np.array_equal(act, label)
     idle = np.all(label == np.array([-1, 0], np.float32), axis=1)
     assert 0.5 < idle.mean() < 1
-    assert np.array_equal(replay["label"][:replay["demo"].size][:10], replay["act"][:10])
+    # The demonstrated transitions are labelled with their own actions.
+    assert np.array_equal(replay["label"][:10], replay["act"][:10])
 
 
 def test_a_saved_model_reloads_to_the_same_actions(tmp_path):
