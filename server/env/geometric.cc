@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "server/core/det_math.h"
+#include "server/env/resolver_actions.h"
 
 namespace atcsim {
 namespace {
@@ -36,13 +37,9 @@ double ClosestApproachNm(const Simulator& sim, int i, double heading_deg, double
 void GeometricJointAction(const Env& env, const GeometricConfig& config, float* actions) {
   const EnvConfig& c = env.config();
   const Simulator& sim = env.sim();
-  const int m = env.spec().num_agents, dim = env.spec().action_dim;
   const double zone_nm = c.sim.separation_nm * config.margin;
   const double lookahead_h = config.lookahead_s / 3600.0;
-  for (int i = 0; i < m; ++i) {
-    actions[i * dim] = dim == 2 ? -1.0f : 0.0f;
-    if (dim == 2) actions[i * dim + 1] = 0.0f;
-  }
+  WriteNoActions(env.spec(), actions);
   // By size, so that the first that clears is the smallest.
   const double turns[] = {c.max_turn_deg / 2, -c.max_turn_deg / 2, c.max_turn_deg, -c.max_turn_deg};
   for (int i : sim.present_list()) {
@@ -77,14 +74,7 @@ void GeometricJointAction(const Env& env, const GeometricConfig& config, float* 
         priority = 0.25 * std::fabs(turn) / c.max_turn_deg;
       }
     }
-    if (std::fabs(turn) < std::max(c.min_turn_deg, config.min_turn_deg)) continue;
-    const float action = static_cast<float>(std::clamp(turn / c.max_turn_deg, -1.0, 1.0));
-    if (dim == 2) {
-      actions[i * dim] = static_cast<float>(priority);
-      actions[i * dim + 1] = action;
-    } else {
-      actions[i * dim] = action;
-    }
+    WriteInstruction(env, i, turn, priority, config.min_turn_deg, actions);
   }
 }
 

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "server/core/det_math.h"
+#include "server/env/resolver_actions.h"
 
 namespace atcsim {
 namespace {
@@ -56,13 +57,9 @@ bool Conflicts(const Simulator& sim, int i, double vx, double vy, double zone_nm
 void MvpJointAction(const Env& env, const MvpConfig& config, float* actions) {
   const EnvConfig& c = env.config();
   const Simulator& sim = env.sim();
-  const int m = env.spec().num_agents, dim = env.spec().action_dim;
   const double zone_nm = c.sim.separation_nm * config.margin;
   const double lookahead_h = config.lookahead_s / 3600.0, step_h = c.step_s / 3600.0;
-  for (int i = 0; i < m; ++i) {
-    actions[i * dim] = dim == 2 ? -1.0f : 0.0f;
-    if (dim == 2) actions[i * dim + 1] = 0.0f;
-  }
+  WriteNoActions(env.spec(), actions);
   for (int i : sim.present_list()) {
     const double vx = sim.vx_kt(i), vy = sim.vy_kt(i);
     double dvx = 0, dvy = 0, earliest_h = lookahead_h;
@@ -85,15 +82,7 @@ void MvpJointAction(const Env& env, const MvpConfig& config, float* actions) {
         priority = 0.25 * std::fabs(turn) / c.max_turn_deg;
       }
     }
-    // Small corrections are not worth an instruction (and the env may not execute them).
-    if (std::fabs(turn) < std::max(c.min_turn_deg, config.min_turn_deg)) continue;
-    const float action = static_cast<float>(std::clamp(turn / c.max_turn_deg, -1.0, 1.0));
-    if (dim == 2) {
-      actions[i * dim] = static_cast<float>(priority);
-      actions[i * dim + 1] = action;
-    } else {
-      actions[i * dim] = action;
-    }
+    WriteInstruction(env, i, turn, priority, config.min_turn_deg, actions);
   }
 }
 
