@@ -2,8 +2,11 @@
 #ifndef ATCSIM_TESTS_ENV_ENV_TEST_UTIL_H_
 #define ATCSIM_TESTS_ENV_ENV_TEST_UTIL_H_
 
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <functional>
 #include <memory>
+#include <vector>
 
 #include "server/env/env.h"
 #include "server/tools/run_episode.h"
@@ -30,6 +33,24 @@ inline Scenario Crafted(std::vector<AircraftStart> aircraft) {
   Scenario s;
   s.aircraft = std::move(aircraft);
   return s;
+}
+
+// Runs the episode from the env's state, each step's joint action written by `policy` (no action
+// where it is empty), and returns its metrics; with max_turns_in_a_step, also the most turns
+// one step executed.
+inline EpisodeMetrics RunUnder(Env* env, const std::function<void(const Env&, float*)>& policy,
+                               int* max_turns_in_a_step = nullptr) {
+  OwnedBuffers b(env->spec());
+  std::vector<float> actions = NoActionJoint(env->spec());
+  int most = 0;
+  while (!env->episode_over()) {
+    if (policy) policy(*env, actions.data());
+    const int64_t before = env->metrics().actions;
+    env->Step(actions.data(), b.view());
+    most = std::max(most, static_cast<int>(env->metrics().actions - before));
+  }
+  if (max_turns_in_a_step != nullptr) *max_turns_in_a_step = most;
+  return env->metrics();
 }
 
 }  // namespace testing

@@ -12,20 +12,13 @@ namespace {
 using testing::Crafted;
 using testing::MakeEnv;
 
-// Runs the episode from the env's state under the resolver (or no action) and returns its
-// metrics.
+// Runs the episode from the env's state under the resolver (or no action).
 EpisodeMetrics Run(Env* env, bool resolve, int* max_turns_in_a_step = nullptr) {
-  OwnedBuffers b(env->spec());
-  std::vector<float> actions = NoActionJoint(env->spec());
-  int most = 0;
-  while (!env->episode_over()) {
-    if (resolve) GeometricJointAction(*env, GeometricConfig{}, actions.data());
-    const int64_t before = env->metrics().actions;
-    env->Step(actions.data(), b.view());
-    most = std::max(most, static_cast<int>(env->metrics().actions - before));
-  }
-  if (max_turns_in_a_step != nullptr) *max_turns_in_a_step = most;
-  return env->metrics();
+  if (!resolve) return testing::RunUnder(env, nullptr, max_turns_in_a_step);
+  return testing::RunUnder(
+      env,
+      [](const Env& e, float* actions) { GeometricJointAction(e, GeometricConfig{}, actions); },
+      max_turns_in_a_step);
 }
 
 TEST_CASE("The geometric resolver separates a head-on pair in every env") {

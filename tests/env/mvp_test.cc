@@ -12,19 +12,12 @@ namespace {
 using testing::Crafted;
 using testing::MakeEnv;
 
-// Runs the episode from the env's state under MVP (or no action) and returns its metrics.
+// Runs the episode from the env's state under the resolver (or no action).
 EpisodeMetrics Run(Env* env, bool mvp, int* max_turns_in_a_step = nullptr) {
-  OwnedBuffers b(env->spec());
-  std::vector<float> actions = NoActionJoint(env->spec());
-  int most = 0;
-  while (!env->episode_over()) {
-    if (mvp) MvpJointAction(*env, MvpConfig{}, actions.data());
-    const int64_t before = env->metrics().actions;
-    env->Step(actions.data(), b.view());
-    most = std::max(most, static_cast<int>(env->metrics().actions - before));
-  }
-  if (max_turns_in_a_step != nullptr) *max_turns_in_a_step = most;
-  return env->metrics();
+  if (!mvp) return testing::RunUnder(env, nullptr, max_turns_in_a_step);
+  return testing::RunUnder(
+      env, [](const Env& e, float* actions) { MvpJointAction(e, MvpConfig{}, actions); },
+      max_turns_in_a_step);
 }
 
 // A head-on pair on one line, 100 NM apart, each exiting behind the other.
