@@ -238,9 +238,11 @@ const std::vector<std::string>& PolicyNames() {
 
 Status Pool::PolicyActions(const std::vector<uint32_t>& env_ids, const std::string& policy,
                            std::vector<float>* out) const {
-  if (policy != "mvp" && policy != "geometric") {
-    return FieldError(StatusCode::kNotFound, "policy", policy,
-                      "unknown policy; known: mvp, geometric");
+  const std::vector<std::string>& names = PolicyNames();
+  if (std::find(names.begin(), names.end(), policy) == names.end()) {
+    std::string known;
+    for (const std::string& name : names) known += (known.empty() ? "" : ", ") + name;
+    return FieldError(StatusCode::kNotFound, "policy", policy, "unknown policy; known: " + known);
   }
   std::vector<uint32_t> ids;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
