@@ -65,13 +65,17 @@ def evaluate(env_config: Dict, policy, counts: Sequence[int], scenarios: int,
     return {"rows": rows, "table": table}
 
 
+# The conflict resolvers the server runs (its hello reply's policies), in table order.
+RESOLVERS = ("mvp", "geometric")
+
+
 def format_table(result: Dict, policy_name: str = "model") -> str:
     """A Markdown table of mean ± std per aircraft count: the policy, then the resolvers where
     the result has them, then the baseline."""
     out = ["| M | policy | intrusions | actions / aircraft | distance overhead | exited |",
            "|---|---|---|---|---|---|"]
     for line in result["table"]:
-        for name in dict.fromkeys((policy_name, "mvp", "geometric", "none")):
+        for name in dict.fromkeys((policy_name, *RESOLVERS, "none")):
             if name not in line:
                 continue
             s = line[name]
@@ -87,7 +91,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m atcsim.evaluate", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", help="a saved model (.pt)")
-    p.add_argument("--policy", choices=["model", "mvp", "geometric", "none"], default="model",
+    p.add_argument("--policy", choices=["model", *RESOLVERS, "none"], default="model",
                    help="mvp: the MVP conflict resolver, geometric: the smallest fixed turn that "
                         "clears the conflict, each beside no action; none: no action only")
     p.add_argument("--env", default=None, help="env (default: the model's, else SA)")
@@ -114,14 +118,14 @@ def main(argv=None) -> int:
         env_config = policy.env_config_any_size()
     elif a.model:
         p.error(f"--model goes with --policy model, not {a.policy}")
-    elif a.policy in ("mvp", "geometric"):
+    elif a.policy in RESOLVERS:
         policy = a.policy
     for key, value in (("env", a.env), ("num_neighbours", a.neighbours),
                        ("termination", a.termination)):
         if value is not None:
             env_config[key] = value
     counts = [int(x) for x in a.aircraft.split(",")]
-    name = a.policy if a.policy in ("mvp", "geometric") else "model"
+    name = a.policy if a.policy in RESOLVERS else "model"
     try:
         result = evaluate(env_config, policy, counts, a.scenarios, a.endpoint, a.batch,
                           policy_name=name)

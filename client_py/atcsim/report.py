@@ -16,7 +16,7 @@ import sys
 import time
 
 import atcsim
-from atcsim.evaluate import evaluate, format_table
+from atcsim.evaluate import RESOLVERS, evaluate, format_table
 from atcsim.learn.plots import record_scenario, scenario_picture, training_curves
 from atcsim.learn.policy import Policy
 from atcsim.learn.trainer import TrainConfig, Trainer
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
         policy = Policy.load(best)
         env_config = policy.env_config_any_size()
         result = evaluate(env_config, policy, [10, 15, 20], a.scenarios, server.endpoint)
-        for name in ("mvp", "geometric"):
+        for name in RESOLVERS:
             resolver = evaluate(env_config, name, [10, 15, 20], a.scenarios, server.endpoint,
                                 baseline=False, policy_name=name)
             for line, resolver_line in zip(result["table"], resolver["table"]):
