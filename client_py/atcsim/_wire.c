@@ -3,10 +3,11 @@
    A single-env step's round trip from Python was mostly the client's own interpreter work after
    the reply arrived: parsing the Response with protobuf, making the record and its field views,
    and the bookkeeping around them, each step with cold caches because the thread slept through
-   the wait (README, "Where the single env stands"). PackedReply does that work in one call: it
-   reads the protobuf wire format of the common reply directly (this request's id, an OK status,
-   a step or reset Batch whose tensors are one packed blob in the message) and returns the arrays
-   viewing one copy of the blob, and the episode metrics as metrics_to_dict makes them.
+   the wait (docs/benchmarks.md, "Where the single env stands"). PackedReply does that work in
+   one call: it reads the protobuf wire format of the common reply directly (this request's id,
+   an OK status, a step or reset Batch whose tensors are one packed blob in the message) and
+   returns the arrays viewing one copy of the blob, and the episode metrics as metrics_to_dict
+   makes them.
    Everything else, such as an error, another request's reply, a blob in a frame or a
    shared-memory slot, or bytes it cannot read, it declines (returns None) without consuming
    anything, and the caller decodes the reply with protobuf as before. So this module decides

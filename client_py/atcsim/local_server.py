@@ -32,7 +32,7 @@ class LocalServer:
         """``cpus``: the CPUs every server thread runs on (``--cpus``; None: any); ``io_cpus``:
         those of its ZeroMQ threads instead (``--io-cpus``). On a 2-core machine, cpus=[0] with
         the learner kept to CPU 1 (``os.sched_setaffinity``, or ``taskset``) pays for batches of
-        tens of envs, and io_cpus=[1] as well for hundreds (README, "Python client over
+        tens of envs, and io_cpus=[1] as well for hundreds (docs/benchmarks.md, "Python client over
         loopback")."""
         self._tmpdir = None
         if bind is None:

@@ -36,8 +36,9 @@ _MAX_SUBSET_ENCODERS = 64
 DEFAULT_SHARED_MEMORY_SLOTS = 4
 _LOCAL_HOSTS = ("127.", "localhost", "[::1]")
 # Batches whose packed blob is smaller than this take the socket even in a shared-memory pool:
-# inside the reply message (Batch.packed) they cost less than a slot's bookkeeping (README,
-# "Python client over loopback"). The server uses the same line between message and frame.
+# inside the reply message (Batch.packed) they cost less than a slot's bookkeeping
+# (docs/benchmarks.md, "Python client over loopback"). The server uses the same line between
+# message and frame.
 SHARED_MEMORY_MIN_BYTES = 32 << 10
 # A packed blob this large or larger travels in a frame after the message (codec.h,
 # kTensorFrameMinBytes), which atcsim._wire leaves to protobuf.
