@@ -1,5 +1,5 @@
-// The joint-action layout the server-side resolvers (MVP, geometric) write: shared so that both
-// fill and instruct the same way.
+// The joint-action layout the server-side resolvers (MVP, geometric) and the tools write: shared
+// so that all fill and instruct the same way.
 #ifndef ATCSIM_SERVER_ENV_RESOLVER_ACTIONS_H_
 #define ATCSIM_SERVER_ENV_RESOLVER_ACTIONS_H_
 

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "server/env/env.h"
+#include "server/env/resolver_actions.h"
 
 namespace atcsim {
 
@@ -29,12 +30,10 @@ struct OwnedBuffers {
   }
 };
 
-// The joint action that executes nothing: priority -1 (below the filter's 0) and turn 0.
+// The joint action that executes nothing (WriteNoActions' values).
 inline std::vector<float> NoActionJoint(const EnvSpec& spec) {
-  std::vector<float> a(static_cast<size_t>(spec.num_agents) * spec.action_dim, 0.0f);
-  if (spec.action_dim == 2) {
-    for (int i = 0; i < spec.num_agents; ++i) a[2 * i] = -1.0f;
-  }
+  std::vector<float> a(static_cast<size_t>(spec.num_agents) * spec.action_dim);
+  WriteNoActions(spec, a.data());
   return a;
 }
 
