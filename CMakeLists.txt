@@ -105,8 +105,7 @@ add_library(atcsim_service server/service/affinity.cc server/service/codec.cc se
   server/service/step_wire.cc)
 target_link_libraries(atcsim_service PUBLIC atcsim_pool atcsim_proto cppzmq)
 
-# cached_pid.cc: the server's getpid, which spares libzmq's fork checks a system call each.
-add_executable(atcsim-server server/main.cc server/service/cached_pid.cc server/tools/flags.cc)
+add_executable(atcsim-server server/main.cc server/tools/flags.cc)
 target_link_libraries(atcsim-server PRIVATE atcsim_service)
 
 # A trivial ROUTER echo server: the raw-ZeroMQ floor the client benchmark compares against.
@@ -130,7 +129,7 @@ if(ATCSIM_BUILD_TESTS)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test core/status_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
-      env/env_test env/floor_test env/geometric_test env/mvp_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/cached_pid_test service/codec_test service/log_test
+      env/env_test env/floor_test env/geometric_test env/mvp_test pool/float_array_test pool/thread_pool_test pool/pool_test service/affinity_test service/codec_test service/log_test
       service/service_test service/shared_memory_test service/server_test service/step_wire_test
       tools/flags_test)
     string(REPLACE "/" "_" target ${name})
@@ -140,14 +139,8 @@ if(ATCSIM_BUILD_TESTS)
     # pass with nothing run.
     catch_discover_tests(${target} TEST_PREFIX "${target}:" EXTRA_ARGS --warn NoTests)
   endforeach()
-  # The server's getpid (server/service/cached_pid.h) replaces libc's only where it is linked.
-  target_sources(service_cached_pid_test PRIVATE server/service/cached_pid.cc)
   # The tools' flag parser is compiled into each tool, not into a library.
   target_sources(tools_flags_test PRIVATE server/tools/flags.cc)
-  # ...and the server's is the one its libraries bind to: defined in its dynamic symbol table.
-  add_test(NAME server_exports_cached_getpid
-           COMMAND sh -c "nm -D --defined-only \"$1\" | grep -qw getpid" sh
-                   $<TARGET_FILE:atcsim-server>)
   # Every build steps the fixed episodes to the committed bits; a change of behaviour made on
   # purpose updates the file in the same commit (build/atcsim-digest > tests/reference_digest.txt).
   add_test(NAME digest_matches_reference

@@ -1,5 +1,5 @@
 """Two builds of atcsim-server side by side: batched throughput to Python from each, interleaved;
-or, with --round-trip, the single-env round trip of client_bench.py's target 1 from each.
+or, with --round-trip, the single-env round trip of client_bench.py's section 1 from each.
 
 On a shared VM the speed drifts by 20% and more between minutes, so two builds timed one after
 the other compare the minutes rather than the builds. This starts one server per build and thread
@@ -68,9 +68,9 @@ def compare_round_trips(binaries, iterations):
     runners, clocks = [], []
     try:
         for server in servers:
-            runners.append(StepRoundTrip(server.endpoint, spin_us=0.0))
+            runners.append(StepRoundTrip(server.endpoint))
             clocks.append(ServerClock(server.endpoint))
-        runners.append(EchoRoundTrip(echo_endpoint, runners[0].response_bytes, spin_us=0.0))
+        runners.append(EchoRoundTrip(echo_endpoint, runners[0].response_bytes))
         clock = StealClock()
         samples = interleaved(runners, iterations, BLOCK)
         steal = clock.share()

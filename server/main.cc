@@ -63,9 +63,6 @@ int main(int argc, char** argv) {
   flags.Define("max-shared-memory-bytes", "1073741824",
                "cap on the shared-memory reply slots of all pools (clients on this machine ask "
                "for them); 0 refuses every request for slots");
-  flags.Define("spin-us", "0",
-               "busy-poll this long for the next request before sleeping (lower latency for "
-               "clients that reply fast, at the cost of CPU); 0 sleeps at once");
   flags.Define("log-lines-per-s", "10",
                "average cap on log lines (a client sending bad input in a loop gets an error "
                "reply each time, a log line only within this budget); 0: no cap");
@@ -73,15 +70,11 @@ int main(int argc, char** argv) {
   flags.Define("cpus", "",
                "CPUs every server thread (serve loop, workers, ZeroMQ I/O) runs on, as taskset "
                "lists them (0 or 0-3,6); empty: any. Keeps the server off the learner's cores");
-  flags.Define("io-cpus", "",
-               "CPUs of ZeroMQ's own threads instead (its I/O thread sends one reply while the "
-               "serve loop steps the next batch: with batches of hundreds of envs it pays to let "
-               "it run beside the learner); empty: as --cpus");
   if (const std::optional<int> exit = flags.ParseForMain("atcsim-server", argc, argv)) return *exit;
   Status s;
   atcsim::ServiceOptions options;
   long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent,
-      max_shared, max_queued, spin_us, log_burst;
+      max_shared, max_queued, log_burst;
   double idle, log_rate;
   for (const Status& parsed :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
@@ -91,8 +84,7 @@ int main(int argc, char** argv) {
         flags.GetInt("max-unsent-reply-bytes", &max_unsent),
         flags.GetInt("max-shared-memory-bytes", &max_shared),
         flags.GetInt("max-queued-requests", &max_queued), flags.GetDouble("idle-timeout-s", &idle),
-        flags.GetInt("spin-us", &spin_us), flags.GetDouble("log-lines-per-s", &log_rate),
-        flags.GetInt("log-burst", &log_burst)}) {
+        flags.GetDouble("log-lines-per-s", &log_rate), flags.GetInt("log-burst", &log_burst)}) {
     if (!parsed.ok()) {
       std::cerr << "atcsim-server: " << parsed.message() << "\n";
       return 2;
@@ -114,7 +106,6 @@ int main(int argc, char** argv) {
                          Range{"max-unsent-reply-bytes", double(max_unsent), 0, kNoMax},
                          Range{"max-shared-memory-bytes", double(max_shared), 0, kNoMax},
                          Range{"max-queued-requests", double(max_queued), 1, 1000000},
-                         Range{"spin-us", double(spin_us), 0, 1000000},
                          Range{"log-burst", double(log_burst), 1, 1000000}}) {
     if (r.value < r.min || r.value > r.max) {
       const auto text = [](double v) { return std::to_string(static_cast<long long>(v)); };
@@ -135,17 +126,12 @@ int main(int argc, char** argv) {
               << ": must be a number >= 0\n";
     return 2;
   }
-  // Both lists are checked against the CPUs allowed before --cpus narrows them: the I/O threads
-  // may go where the serve loop does not.
   std::vector<int> cpus;
   const auto cpu_flag_error = [&flags](const char* flag, const Status& why) {
     std::cerr << "atcsim-server: --" << flag << "=" << flags.Get(flag) << ": " << why.message()
               << "\n";
     return 2;
   };
-  s = atcsim::ParseCpuList(flags.Get("io-cpus"), &options.io_cpus);
-  if (s.ok()) s = atcsim::ValidateCpus(options.io_cpus);
-  if (!s.ok()) return cpu_flag_error("io-cpus", s);
   s = atcsim::ParseCpuList(flags.Get("cpus"), &cpus);
   if (s.ok()) s = atcsim::PinThisThreadAndItsChildren(cpus);  // validates; before any thread
   if (!s.ok()) return cpu_flag_error("cpus", s);
@@ -183,14 +169,12 @@ int main(int argc, char** argv) {
   std::signal(SIGTERM, OnSignal);
   const rlim_t open_files = RaiseOpenFileLimit();
   const std::vector<int> serve_cpus = atcsim::AllowedCpus();
-  std::printf(
-      "atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu cpus=%s "
-      "io_cpus=%s\n",
-      bound.c_str(), options.threads, atcsim::kProtocolVersion,
-      static_cast<unsigned long long>(open_files), atcsim::FormatCpuList(serve_cpus).c_str(),
-      atcsim::FormatCpuList(options.io_cpus.empty() ? serve_cpus : options.io_cpus).c_str());
+  std::printf("atcsim-server ready endpoint=%s threads=%d protocol=%u open_files=%llu cpus=%s\n",
+              bound.c_str(), options.threads, atcsim::kProtocolVersion,
+              static_cast<unsigned long long>(open_files),
+              atcsim::FormatCpuList(serve_cpus).c_str());
   std::fflush(stdout);
-  server->Run(g_stop, /*poll_ms=*/100, static_cast<int>(spin_us));
+  server->Run(g_stop, /*poll_ms=*/100);
   std::printf("atcsim-server stopped\n");
   return 0;
 }

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import time
 from typing import Dict
 
 import numpy as np
@@ -81,14 +80,9 @@ class Connection:
     """One socket to one server. Several requests may be in flight: ``send`` returns a request
     id and ``recv`` waits for that id's response, keeping others that arrive first."""
 
-    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None,
-                 spin_us: float = 0.0):
-        """``spin_us``: busy-poll this long for a reply before sleeping in the kernel. A woken
-        process pays a scheduler hop and cold caches (about 60 us per round trip on a 2-core VM,
-        bench/client_bench.py); spinning trades a core's time for that latency."""
+    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None):
         self.endpoint = endpoint
         self._timeout_s = timeout_s
-        self.spin_ns = int(spin_us * 1000)
         self._context = context or zmq.Context.instance()
         self._socket = self._context.socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
@@ -167,9 +161,8 @@ class Connection:
             if timeout_ms != self._rcvtimeo:
                 socket.setsockopt(zmq.RCVTIMEO, timeout_ms)
                 self._rcvtimeo = timeout_ms
-        frame = self._spin() if self.spin_ns else None
         try:
-            return socket.recv(copy=False) if frame is None else frame
+            return socket.recv(copy=False)
         except zmq.Again:
             timeout = self.timeout_s if timeout_s is None else timeout_s
             raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
@@ -188,16 +181,6 @@ class Connection:
             while frames[-1].more:
                 frames.append(self._socket.recv(copy=False))
         return response, frames
-
-    def _spin(self):
-        """Busy-polls up to spin_us for a frame; None if none came."""
-        deadline = time.perf_counter_ns() + self.spin_ns
-        while time.perf_counter_ns() < deadline:
-            try:
-                return self._socket.recv(zmq.NOBLOCK, copy=False)
-            except zmq.Again:
-                pass
-        return None
 
     def recv(self, request_id: int, timeout_s: float | None = None):
         """Waits for the response to ``request_id``; returns its body or raises AtcsimError."""
@@ -256,7 +239,7 @@ class Connection:
         socket = self._socket
         socket.send(payload, copy=len(payload) < _ZERO_COPY_BYTES)
         self._outstanding.add(request_id)
-        if self.spin_ns or self._rcvtimeo != self._default_rcvtimeo:
+        if self._rcvtimeo != self._default_rcvtimeo:
             return request_id, self.recv_packed(request_id, decoder)
         try:
             frame = socket.recv(copy=False)

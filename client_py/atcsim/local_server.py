@@ -28,25 +28,22 @@ class LocalServer:
 
     def __init__(self, bind: str | None = None, threads: int = 1, extra_args: Sequence[str] = (),
                  binary: str | None = None, ready_timeout_s: float = 30.0,
-                 cpus: Optional[Iterable[int]] = None, io_cpus: Optional[Iterable[int]] = None):
-        """``cpus``: the CPUs every server thread runs on (``--cpus``; None: any); ``io_cpus``:
-        those of its ZeroMQ threads instead (``--io-cpus``). On a 2-core machine, cpus=[0] with
-        the learner kept to CPU 1 (``os.sched_setaffinity``, or ``taskset``) pays for batches of
-        tens of envs, and io_cpus=[1] as well for hundreds (docs/benchmarks.md, "Python client over
-        loopback")."""
+                 cpus: Optional[Iterable[int]] = None):
+        """``cpus``: the CPUs every server thread runs on (``--cpus``; None: any). On a 2-core
+        machine, cpus=[0] with the learner kept to CPU 1 (``os.sched_setaffinity``, or
+        ``taskset``) pays for batches of tens of envs (docs/benchmarks.md)."""
         self._tmpdir = None
         if bind is None:
             # A local socket: private to this machine, no port to collide on.
             self._tmpdir = tempfile.mkdtemp(prefix="atcsim-")
             bind = f"ipc://{self._tmpdir}/server.sock"
         args = [binary or find_server_binary(), "--bind", bind, "--threads", str(threads)]
-        for flag, chosen in (("--cpus", cpus), ("--io-cpus", io_cpus)):
-            if chosen is not None:
-                args += [flag, ",".join(str(int(c)) for c in sorted(set(chosen)))]
+        if cpus is not None:
+            args += ["--cpus", ",".join(str(int(c)) for c in sorted(set(cpus)))]
         args += list(extra_args)
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                         text=True)
-        # The ready line's fields: endpoint, threads, protocol, open_files, cpus, io_cpus.
+        # The ready line's fields: endpoint, threads, protocol, open_files, cpus.
         self.ready_fields = self._wait_ready(ready_timeout_s)
         self.endpoint = self.ready_fields["endpoint"]
         # Keep draining stderr so a chatty server never blocks on a full pipe.

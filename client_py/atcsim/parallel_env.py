@@ -29,11 +29,11 @@ class AtcsimParallelEnv(ParallelEnv):
     metadata = {"name": "atcsim_v1", "render_modes": []}
 
     def __init__(self, config: ConfigLike, endpoint: Optional[str] = None, seed: int = 0,
-                 timeout_s: float = 60.0, spin_us: float = 0.0, with_state: bool = False,
+                 timeout_s: float = 60.0, with_state: bool = False,
                  shared_memory: Optional[bool] = None):
         self._server = LocalServer() if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
-                                      timeout_s=timeout_s, spin_us=spin_us)
+                                      timeout_s=timeout_s)
         try:
             self._pool = RemotePool(self._connection, config, 1, base_seed=seed,
                                     with_state=with_state, shared_memory=shared_memory)

@@ -31,11 +31,11 @@ class AtcsimVectorEnv:
 
     def __init__(self, config: ConfigLike, num_envs: int, endpoint: Optional[str] = None,
                  seed: int = 0, seeds: Optional[Sequence[int]] = None, threads: int = 1,
-                 timeout_s: float = 60.0, spin_us: float = 0.0, with_state: bool = False,
+                 timeout_s: float = 60.0, with_state: bool = False,
                  shared_memory: Optional[bool] = None):
         self._server = LocalServer(threads=threads) if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
-                                      timeout_s=timeout_s, spin_us=spin_us)
+                                      timeout_s=timeout_s)
         try:
             self._pool = RemotePool(self._connection, config, num_envs, seeds=seeds,
                                     base_seed=seed, with_state=with_state,

@@ -1,14 +1,11 @@
 #include "server/service/server.h"
 
-#include <sched.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cstring>
 #include <iterator>
 #include <memory>
 #include <new>
-#include <stdexcept>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -81,19 +78,9 @@ struct Server::Sockets {
   // counters outlive them.
   std::unordered_map<std::string, std::unique_ptr<Replies>> replies;
   zmq::context_t context{1};
-  zmq::socket_t router;  // made once the context's options are set: its threads start with it
+  zmq::socket_t router;
 
-  explicit Sockets(const std::vector<int>& io_cpus) {
-    for (int cpu : io_cpus) {
-      try {
-        context.set(zmq::ctxopt::thread_affinity_cpu_add, cpu);
-      } catch (const zmq::error_t& e) {  // a libzmq built without thread affinity
-        throw std::runtime_error("--io-cpus: ZeroMQ refused CPU " + std::to_string(cpu) + ": " +
-                                 e.what());
-      }
-    }
-    router = zmq::socket_t(context, zmq::socket_type::router);
-  }
+  Sockets() : router(context, zmq::socket_type::router) {}
 
   // The client's entry, made on first use.
   Replies* For(const std::string& identity) {
@@ -131,7 +118,7 @@ struct Server::Sockets {
 };
 
 Server::Server(const ServiceOptions& options)
-    : sockets_(std::make_unique<Sockets>(options.io_cpus)),
+    : sockets_(std::make_unique<Sockets>()),
       service_(options),
       max_unsent_reply_bytes_(options.max_unsent_reply_bytes) {
   // A hard guard far above the reply-with-an-error limit: zmq drops such peers before the
@@ -165,10 +152,10 @@ Status Server::Bind(const std::string& endpoint, std::string* bound) {
   return Status::Ok();
 }
 
-void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
+void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
   zmq::socket_t& router = sockets_->router;
   // A blocking receive with a timeout instead of zmq_poll: one wake-up less per request, which
-  // is a measurable share of a loopback round trip (bench/client_bench.py).
+  // is a measurable share of a loopback round trip.
   router.set(zmq::sockopt::rcvtimeo, poll_ms);
   double last_reclaim = NowSeconds();
   std::vector<zmq::message_t> frames;
@@ -176,18 +163,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms, int spin_us) {
     frames.clear();
     try {
       zmq::message_t frame;
-      bool received = false;
-      if (spin_us > 0) {
-        const double until = NowSeconds() + spin_us * 1e-6;
-        do {
-          received = router.recv(frame, zmq::recv_flags::dontwait).has_value();
-          // Between polls the core goes to any thread that is ready, such as the I/O thread that
-          // must read the request off the socket first: a spinner that kept the core delayed it
-          // (3.2x the echo with a spinning client on 2 cores; 1.6x with the yield).
-          if (!received) sched_yield();
-        } while (!received && NowSeconds() < until && !stop.load());
-      }
-      if (received || router.recv(frame, zmq::recv_flags::none)) {
+      if (router.recv(frame, zmq::recv_flags::none)) {
         frames.push_back(std::move(frame));
         while (frames.back().more()) {
           zmq::message_t more;

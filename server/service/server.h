@@ -14,8 +14,7 @@ namespace atcsim {
 // Owns the socket and the service.
 class Server {
  public:
-  // Prepares a server; nothing is bound yet. Throws std::runtime_error when ZeroMQ refuses
-  // options.io_cpus.
+  // Prepares a server; nothing is bound yet.
   explicit Server(const ServiceOptions& options);
   ~Server();
 
@@ -23,12 +22,8 @@ class Server {
   // On success `bound` holds the endpoint actually bound.
   Status Bind(const std::string& endpoint, std::string* bound);
 
-  // Serves until `stop` becomes true (checked at least every poll_ms milliseconds). With
-  // spin_us > 0 the loop busy-polls that long for the next request before sleeping: a client
-  // that answers within it skips the server's sleep and wake-up (tens of us on a VM) at the
-  // cost of up to spin_us of CPU after every reply. Between polls it yields the core to any
-  // thread that is ready.
-  void Run(const std::atomic<bool>& stop, int poll_ms = 100, int spin_us = 0);
+  // Serves until `stop` becomes true (checked at least every poll_ms milliseconds).
+  void Run(const std::atomic<bool>& stop, int poll_ms = 100);
 
  private:
   struct Sockets;

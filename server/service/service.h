@@ -48,11 +48,6 @@ struct ServiceOptions {
   uint64_t max_shared_memory_bytes = 1ull << 30;
   // How the names of those objects start (a '/' then no other '/').
   std::string shared_memory_prefix = "/atcsim";
-  // CPUs of ZeroMQ's own threads (its I/O thread and reaper), each one this process may use
-  // (ValidateCpus); empty: those of the thread that makes the Server. With the serve loop kept
-  // to other CPUs, the I/O thread runs beside a co-located learner instead of preempting the
-  // step.
-  std::vector<int> io_cpus;
 };
 
 // Serves requests from many clients, each identified by an opaque id (the ROUTER identity).

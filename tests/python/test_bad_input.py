@@ -395,8 +395,6 @@ def test_a_client_sending_faster_than_the_server_steps_is_held_back_not_queued_i
 
 
 @pytest.mark.parametrize("flag, says", [
-    (["--spin-us", "-1"], "--spin-us=-1: must be in [0, 1000000]"),
-    (["--spin-us", "lots"], "--spin-us"),
     (["--threads", "0"], "--threads=0: must be in [1, 1024]"),
     (["--max-aircraft", "1"], "--max-aircraft=1: must be in [2, 4294967295]"),
     (["--max-request-bytes", "10"], "--max-request-bytes=10: must be >= 1024"),
@@ -409,7 +407,6 @@ def test_a_client_sending_faster_than_the_server_steps_is_held_back_not_queued_i
     (["--cpus", "x"], '--cpus=x: CPU list "x": "x" is not a CPU number'),
     (["--cpus", "1-0"], '--cpus=1-0: CPU list "1-0": range "1-0" runs backwards'),
     (["--cpus", "1023"], "--cpus=1023: CPU 1023 is not one this process may run on"),
-    (["--io-cpus", "0,1023"], "--io-cpus=0,1023: CPU 1023 is not one this process may run on"),
 ])
 def test_bad_server_flags_exit_2_naming_the_flag(flag, says):
     import subprocess

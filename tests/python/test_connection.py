@@ -159,22 +159,18 @@ def server_thread_cpus(pid):
     return allowed
 
 
-@pytest.mark.parametrize("io_cpu", [None, "first"])
-def test_local_server_cpus_pin_every_server_thread(io_cpu):
-    """LocalServer(cpus=..., io_cpus=...) passes --cpus and --io-cpus: the serve loop and its
-    worker keep to the one, ZeroMQ's I/O thread and reaper to the other (to the first without
-    io_cpus), the ready line says so, and the envs it serves step as usual."""
+def test_local_server_cpus_pin_every_server_thread():
+    """LocalServer(cpus=...) passes --cpus: the serve loop, its worker and ZeroMQ's I/O thread
+    and reaper keep to it, the ready line says so, and the envs it serves step as usual."""
     import os
 
     from atcsim import LocalServer
     from conftest import SERVER_BIN
 
     cpu = max(os.sched_getaffinity(0))
-    io = cpu if io_cpu is None else min(os.sched_getaffinity(0))
-    server = LocalServer(bind="tcp://127.0.0.1:0", threads=2, binary=SERVER_BIN, cpus=[cpu],
-                         io_cpus=None if io_cpu is None else [io])
+    server = LocalServer(bind="tcp://127.0.0.1:0", threads=2, binary=SERVER_BIN, cpus=[cpu])
     try:
-        assert (server.ready_fields["cpus"], server.ready_fields["io_cpus"]) == (str(cpu), str(io))
+        assert server.ready_fields["cpus"] == str(cpu)
         env = atcsim.vector_env({"env": "SA", "num_aircraft": 5}, 4, endpoint=server.endpoint)
         env.reset(seed=3)
         env.step(np.zeros(env.action_space.shape, np.float32))
@@ -184,6 +180,6 @@ def test_local_server_cpus_pin_every_server_thread(io_cpu):
         # and its reaper.
         assert len(allowed) >= 4, allowed
         for name, cpus in allowed.items():
-            assert cpus == str(io if name.startswith("ZMQbg") else cpu), allowed
+            assert cpus == str(cpu), allowed
     finally:
         server.stop()

@@ -1,5 +1,4 @@
-"""atcsim-bench-core's pool rows, as the client bench and cpu_split read them (no timing is
-checked)."""
+"""atcsim-bench-core's pool rows and its steal line (no timing is checked)."""
 
 import itertools
 import os
@@ -8,7 +7,7 @@ import subprocess
 
 from conftest import REPO
 
-# Where bench/client_bench.py and bench/cpu_split.py run it from: the plain build. The sanitized
+# Where bench/client_bench.py runs it from: the plain build. The sanitized
 # builds of scripts/sanitize.sh leave the benches out, so ATCSIM_BUILD_DIR does not apply here.
 BENCH_CORE = REPO / "build" / "atcsim-bench-core"
 

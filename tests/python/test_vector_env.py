@@ -92,68 +92,6 @@ def test_with_state_returns_positions(server):
     env.close()
 
 
-def test_spinning_client_gets_the_same_results(server):
-    a = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 2, endpoint=server.endpoint, seed=3)
-    b = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 2, endpoint=server.endpoint, seed=3,
-                          spin_us=500)
-    oa, _ = a.reset()
-    ob, _ = b.reset()
-    for _ in range(20):
-        oa, ra, *_ = a.step(a.no_action())
-        ob, rb, *_ = b.step(b.no_action())
-    assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
-    a.close()
-    b.close()
-
-
-@pytest.mark.parametrize("aircraft,envs,layout", [(5, 4, "inline"), (20, 16, "frames"),
-                                                   (5, 4, "packed"), (20, 16, "packed")])
-def test_fast_decode_equals_the_self_describing_decoder(server, aircraft, envs, layout):
-    """A pool's decode trusts the spec for shapes and the request for env ids (and, packed, the
-    layout for offsets); it must give what the general decoder reads off the message, for full
-    and partial batches, resets and steps, episodes that end, with state, with big tensors in
-    frames of their own and with every tensor packed in one frame."""
-    from atcsim.connection import Connection
-    from atcsim.remote_pool import Batch, RemotePool
-
-    conn = Connection(server.endpoint, timeout_s=30)
-    pool = RemotePool(conn, {"env": "PA", "num_aircraft": aircraft}, envs, base_seed=2,
-                      with_state=True, layout=layout, shared_memory=False)
-    rng = np.random.default_rng(4)
-    fields = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
-              "autoreset", "state")
-    checked, ended, with_frames = 0, 0, 0
-    requests = [(pool.reset_async(), None)]
-    for k in range(1500 if aircraft < 10 else 300):
-        ids = None if k % 3 else sorted(rng.choice(envs, size=envs // 2, replace=False).tolist())
-        count = envs if ids is None else envs // 2
-        actions = rng.uniform(-1, 1, (count, aircraft, 1)).astype(np.float32)
-        requests.append((pool.step_async(actions, ids), ids))
-    for request_id, ids in requests:
-        known_ids = np.arange(envs) if ids is None else np.array(ids, np.int64)
-        body, frames = conn.recv_with_frames(request_id)
-        with_frames += len(frames) > 0
-        assert (len(body.packed) > 0) == (layout == "packed" and not frames)
-        fast = pool.decode(body, known_ids, frames)
-        general = Batch.from_proto(body, frames)
-        for name in fields:
-            a, b = getattr(fast, name), getattr(general, name)
-            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
-            assert a.flags.aligned and (name == "env_ids" or not a.flags.writeable), name
-        assert fast.episodes == general.episodes
-        ended += len(fast.episodes)
-        checked += 1
-    assert checked == len(requests) and (ended > 0 or aircraft >= 10)
-    # Only the big pools' full batches have a tensor (framed) or a blob (packed) over the 32 KiB
-    # line (their half batches do not); inline pools and the small pools never use frames.
-    if aircraft >= 10:
-        assert 0 < with_frames < checked
-    else:
-        assert with_frames == 0
-    pool.close()
-    conn.close()
-
-
 def test_every_layout_gives_the_same_batches(server):
     """Pools made with each tensor layout (inline is what a client that reads single-frame
     replies gets), and a packed one with its replies in shared memory, see the same numbers."""
@@ -232,20 +170,3 @@ def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server
     assert half.obs.flags.aligned and half.obs.shape == (8, 20, 36)
     pool.close()
     conn.close()
-
-
-def test_a_busy_polling_server_gives_the_same_results(server_factory):
-    plain, spinning = server_factory(), server_factory(extra_args=["--spin-us", "300"])
-    a = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 3, endpoint=plain.endpoint, seed=5)
-    b = atcsim.vector_env({"env": "SA", "num_aircraft": 6}, 3, endpoint=spinning.endpoint,
-                          seed=5)
-    oa, _ = a.reset()
-    ob, _ = b.reset()
-    rng = np.random.default_rng(0)
-    for _ in range(50):
-        actions = rng.uniform(-1, 1, a.action_space.shape).astype(np.float32)
-        oa, ra, ta, *_ = a.step(actions)
-        ob, rb, tb, *_ = b.step(actions)
-        assert np.array_equal(oa, ob) and np.array_equal(ra, rb) and np.array_equal(ta, tb)
-    a.close()
-    b.close()
