@@ -1,5 +1,6 @@
-"""Two builds of atcsim-server side by side: batched throughput to Python from each, interleaved;
-or, with --round-trip, the single-env round trip of client_bench.py's section 1 from each.
+"""Two builds of atcsim-server side by side, each driven by its own Python client: batched
+throughput from each, interleaved; or, with --round-trip, the single-env round trip of
+client_bench.py's section 1 from each.
 
 On a shared VM the speed drifts by 20% and more between minutes, so two builds timed one after
 the other compare the minutes rather than the builds. This starts one server per build and thread
@@ -9,94 +10,205 @@ throughput rows do). It prints the median of each over the rounds, every cell, i
 rounds the second build beat the first with the same thread count, and the share of the CPU time
 the hypervisor gave to other guests in each round (client_bench.StealClock).
 
---round-trip times single-env SA steps (M = 20, N = 4) instead, one at a time as client_bench.py
-does, against a --threads 1 server of each build and a raw ZeroMQ echo of the reply's size, in
-alternating blocks of 250; it prints each one's median and p99, the steps' ratios to the echo, the
-servers' own handle and send time per step (their stats), and in how many blocks the candidate's
-median was the lower.
+A build may speak another protocol version than this tree's client: --baseline-client and
+--candidate-client name the client_py directory that drives each (default: this tree's). Each
+build's cells run in a worker process of its own that imports that client and uses only the API
+every version has (vector_env, reset, step, step_async, step_wait), so the comparison measures
+the server and the client of each build together.
+
+--round-trip times single-env SA steps (M = 20, N = 4) instead, one at a time, against a
+--threads 1 server of each build and a raw ZeroMQ echo of the candidate's reply size, in
+alternating blocks of 250; it prints each one's median and p99, the steps' ratios to the echo,
+and in how many blocks the candidate's median was the lower.
 
 Usage: .venv/bin/python bench/server_ab.py BASELINE_BINARY CANDIDATE_BINARY [--envs 64]
                                            [--threads 1,2] [--rounds 6] [--seconds 1] [--socket]
+                                           [--baseline-client DIR] [--candidate-client DIR]
        .venv/bin/python bench/server_ab.py BASELINE_BINARY CANDIDATE_BINARY --round-trip
                                            [--iterations 5000]
-Keep a baseline with `cp build/atcsim-server /tmp/atcsim-server-before` before rebuilding.
+Keep a baseline with `cp build/atcsim-server /tmp/atcsim-server-before` before rebuilding, and
+for a protocol change its client too (`cp -r client_py /tmp/client-before`).
 """
 
 import argparse
+import json
+import os
 import pathlib
+import subprocess
+import sys
+import time
 
 import numpy as np
 
-from atcsim import LocalServer
-from client_bench import (EchoRoundTrip, ServerClock, StealClock, StepRoundTrip,
-                          interleaved, percentiles, start_echo, steal_text, throughput)
+HERE = pathlib.Path(__file__).resolve()
+CLIENT = HERE.parents[1] / "client_py"
+SA = {"env": "SA", "num_aircraft": 20, "num_neighbours": 4}
 
 
-def compare(binaries, envs, threads, rounds, seconds, shared_memory):
-    """Agent-steps/s of every (binary index, thread count), one cell each per round, in the
+# ---- the worker: one build's client, commands on stdin, answers on stdout (JSON lines) ----
+
+def worker_throughput(atcsim, endpoint, envs, seconds, shared_memory):
+    """Agent-steps per second with two requests of ``envs`` envs in flight (client_bench's
+    pipelined throughput, through the public API only)."""
+    env = atcsim.vector_env(SA, 2 * envs, endpoint=endpoint, seed=2, shared_memory=shared_memory)
+    env.reset()
+    actions = np.random.default_rng(1).uniform(
+        -1, 1, (8,) + env.action_space.shape).astype(np.float32)
+    first, second = list(range(envs)), list(range(envs, 2 * envs))
+    agent_steps, k = 0, 0
+    t0 = time.perf_counter()
+    pending = env.step_async(actions[0][:envs], first)
+    while time.perf_counter() - t0 < seconds:
+        other = env.step_async(actions[k % 8][envs:], second)
+        agent_steps += int(env.step_wait(pending)[4]["active"].sum())
+        pending = env.step_async(actions[k % 8][:envs], first)
+        agent_steps += int(env.step_wait(other)[4]["active"].sum())
+        k += 1
+    env.step_wait(pending)
+    elapsed = time.perf_counter() - t0
+    env.close()
+    return agent_steps / elapsed
+
+
+def worker_main():
+    import atcsim  # the client of PYTHONPATH: this build's
+
+    round_trips = {}  # endpoint -> (env, actions, steps so far)
+    for line in sys.stdin:
+        command = json.loads(line)
+        op = command["op"]
+        if op == "throughput":
+            answer = worker_throughput(atcsim, command["endpoint"], command["envs"],
+                                       command["seconds"], command["shared_memory"])
+        elif op == "round_trips":
+            endpoint = command["endpoint"]
+            if endpoint not in round_trips:
+                env = atcsim.vector_env(SA, 1, endpoint=endpoint, seed=1, shared_memory=False)
+                env.reset()
+                actions = np.random.default_rng(0).uniform(
+                    -1, 1, (64,) + env.action_space.shape).astype(np.float32)
+                round_trips[endpoint] = [env, actions, 0]
+            entry = round_trips[endpoint]
+            env, actions = entry[0], entry[1]
+            samples = []
+            for _ in range(command["count"]):
+                t0 = time.perf_counter_ns()
+                env.step(actions[entry[2] % 64])
+                samples.append(time.perf_counter_ns() - t0)
+                entry[2] += 1
+            answer = samples
+        else:
+            answer = {"error": f"unknown op {op!r}"}
+        print(json.dumps(answer), flush=True)
+    for env, _, _ in round_trips.values():
+        env.close()
+
+
+class Worker:
+    """A worker process that drives servers with the client in ``client_dir``."""
+
+    def __init__(self, client_dir):
+        env = dict(os.environ, PYTHONPATH=str(client_dir))
+        self.process = subprocess.Popen([sys.executable, str(HERE), "--worker"], env=env,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+    def ask(self, **command):
+        self.process.stdin.write(json.dumps(command) + "\n")
+        self.process.stdin.flush()
+        line = self.process.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the worker for {command} exited with {self.process.wait()}")
+        return json.loads(line)
+
+    def close(self):
+        self.process.stdin.close()
+        self.process.wait(timeout=60)
+
+
+# ---- the comparison ----
+
+def compare(binaries, clients, envs, threads, rounds, seconds, shared_memory):
+    """Agent-steps/s of every (build index, thread count), one cell each per round, in the
     same order every round after a short warm-up cell each; and the host's steal share (None
     where unknown) of each round."""
+    from atcsim import LocalServer
+    from client_bench import StealClock
+
+    workers = [Worker(client) for client in clients]
     servers = {(b, t): LocalServer(bind="tcp://127.0.0.1:0", threads=t, binary=str(path))
                for b, path in enumerate(binaries) for t in threads}
     cells = {key: [] for key in servers}
     steal = []
+
+    def cell(key, cell_seconds):
+        return workers[key[0]].ask(op="throughput", endpoint=servers[key].endpoint, envs=envs,
+                                   seconds=cell_seconds, shared_memory=shared_memory)
+
     try:
-        for server in servers.values():
-            throughput(server.endpoint, envs, min(0.3, seconds), True, shared_memory=shared_memory)
+        for key in servers:
+            cell(key, min(0.3, seconds))
         for _ in range(rounds):
             clock = StealClock()
-            for key, server in servers.items():
-                cells[key].append(throughput(server.endpoint, envs, seconds, True,
-                                             shared_memory=shared_memory)[0])
+            for key in servers:
+                cells[key].append(cell(key, seconds))
             steal.append(clock.share())
     finally:
+        for worker in workers:
+            worker.close()
         for server in servers.values():
             server.stop()
     return cells, steal
 
 
-BLOCK = 250  # round trips per block in --round-trip: interleaved()'s default
+BLOCK = 250  # round trips per block in --round-trip: client_bench.interleaved()'s default
 
 
-def compare_round_trips(binaries, iterations):
-    """Per binary, then the echo: the samples of single-env round trips (nanoseconds, in blocks
-    of BLOCK, interleaved) and, for the binaries, the server's (handle, send) microseconds a
-    step; and the host's steal share over the run."""
+def compare_round_trips(binaries, clients, iterations):
+    """Per build, then the echo: the samples of single-env round trips (nanoseconds, in blocks
+    of BLOCK, interleaved); and the host's steal share over the run."""
+    from atcsim import LocalServer
+    from client_bench import EchoRoundTrip, StealClock, StepRoundTrip, start_echo
+
     servers = [LocalServer(bind="tcp://127.0.0.1:0", threads=1, binary=str(path))
                for path in binaries]
+    workers = [Worker(client) for client in clients]
     echo, echo_endpoint = start_echo()
-    runners, clocks = [], []
     try:
-        for server in servers:
-            runners.append(StepRoundTrip(server.endpoint))
-            clocks.append(ServerClock(server.endpoint))
-        runners.append(EchoRoundTrip(echo_endpoint, runners[0].response_bytes))
+        sizer = StepRoundTrip(servers[1].endpoint)  # this tree's client: the candidate's reply
+        echo_runner = EchoRoundTrip(echo_endpoint, sizer.response_bytes)
+        sizer.close()
+        samples = [[] for _ in range(len(servers) + 1)]
+        for worker, server in zip(workers, servers):  # warm-up blocks, dropped
+            worker.ask(op="round_trips", endpoint=server.endpoint, count=BLOCK)
+        echo_runner.run(BLOCK, [])
         clock = StealClock()
-        samples = interleaved(runners, iterations, BLOCK)
+        for _ in range(max(1, iterations // BLOCK)):
+            for k, (worker, server) in enumerate(zip(workers, servers)):
+                samples[k] += worker.ask(op="round_trips", endpoint=server.endpoint, count=BLOCK)
+            echo_runner.run(BLOCK, samples[-1])
         steal = clock.share()
-        own = [c.per_request_us() for c in clocks]
+        echo_runner.close()
     finally:
-        for runner in runners:
-            runner.close()
-        for c in clocks:
-            c.close()
+        for worker in workers:
+            worker.close()
         echo.kill()
         echo.wait()
         for server in servers:
             server.stop()
-    return samples, own, steal
+    return samples, steal
 
 
-def print_round_trips(names, samples, own, steal, iterations):
+def print_round_trips(names, samples, steal, iterations):
+    from client_bench import percentiles, steal_text
+
     print(f"single-env SA round trips (M=20, N=4), {iterations} each, tcp loopback, --threads 1, "
           f"blocks of {BLOCK} alternating:")
     echo_median, echo_p99 = percentiles(samples[-1])
     print(f"  {'raw zmq echo':<10} median {echo_median:7.1f} us   p99 {echo_p99:7.1f} us")
-    for name, sample, (handle, send) in zip(names, samples, own):
+    for name, sample in zip(names, samples):
         median, p99 = percentiles(sample)
         print(f"  {name:<10} median {median:7.1f} us   p99 {p99:7.1f} us   ratio "
-              f"{median / echo_median:.2f}x / {p99 / echo_p99:.2f}x   server's own: handle "
-              f"{handle:5.1f} us + send {send:5.1f} us")
+              f"{median / echo_median:.2f}x / {p99 / echo_p99:.2f}x")
     blocks = [np.median(np.reshape(s[:len(s) // BLOCK * BLOCK], (-1, BLOCK)), axis=1)
               for s in samples[:2]]
     wins = int(np.sum(blocks[1] < blocks[0]))
@@ -105,10 +217,17 @@ def print_round_trips(names, samples, own, steal, iterations):
 
 
 def main():
+    if sys.argv[1:] == ["--worker"]:
+        worker_main()
+        return
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("baseline", type=pathlib.Path, help="the atcsim-server to compare against")
     parser.add_argument("candidate", type=pathlib.Path, help="the atcsim-server under test")
+    parser.add_argument("--baseline-client", type=pathlib.Path, default=CLIENT,
+                        help="the client_py directory that speaks the baseline's protocol")
+    parser.add_argument("--candidate-client", type=pathlib.Path, default=CLIENT,
+                        help="the client_py directory that speaks the candidate's protocol")
     parser.add_argument("--envs", type=int, default=64, help="envs per request")
     parser.add_argument("--threads", default="1,2", help="server worker threads, comma-separated")
     parser.add_argument("--rounds", type=int, default=6, help="cells per server")
@@ -123,6 +242,9 @@ def main():
     for path in (args.baseline, args.candidate):
         if not path.is_file():
             parser.error(f"{path}: no such file")
+    for path in (args.baseline_client, args.candidate_client):
+        if not (path / "atcsim" / "__init__.py").is_file():
+            parser.error(f"{path}: not a client_py directory (no atcsim/__init__.py)")
     try:
         threads = [int(t) for t in args.threads.split(",")]
     except ValueError:
@@ -133,14 +255,17 @@ def main():
         parser.error("--envs and --rounds must be at least 1 and --seconds above 0")
     if args.iterations < 2 * BLOCK:
         parser.error(f"--iterations={args.iterations}: must be at least {2 * BLOCK}")
+    binaries = (args.baseline, args.candidate)
+    clients = (args.baseline_client, args.candidate_client)
     if args.round_trip:
-        samples, own, steal = compare_round_trips((args.baseline, args.candidate),
-                                                  args.iterations)
-        print_round_trips(("baseline", "candidate"), samples, own, steal, args.iterations)
+        samples, steal = compare_round_trips(binaries, clients, args.iterations)
+        print_round_trips(("baseline", "candidate"), samples, steal, args.iterations)
         return
 
-    cells, steal = compare((args.baseline, args.candidate), args.envs, threads, args.rounds,
-                           args.seconds, not args.socket)
+    from client_bench import steal_text
+
+    cells, steal = compare(binaries, clients, args.envs, threads, args.rounds, args.seconds,
+                           not args.socket)
     transport = "tcp loopback" if args.socket else "replies in shared memory"
     print(f"{args.envs} envs per request, two in flight, {transport}, {args.rounds} rounds of "
           f"{args.seconds:g} s cells, every server once per round (agent-steps/s, millions):")

@@ -1,6 +1,6 @@
-# atcsim_proto: C++ code generated from atcsim/v1/*.proto into ${PROJECT_BINARY_DIR}/gen.
-# Defined here so that generated paths are relative to proto/ (atcsim/v1/atcsim.pb.h).
-add_library(atcsim_proto atcsim/v1/atcsim.proto)
+# atcsim_proto: C++ code generated from atcsim/v2/*.proto into ${PROJECT_BINARY_DIR}/gen.
+# Defined here so that generated paths are relative to proto/ (atcsim/v2/atcsim.pb.h).
+add_library(atcsim_proto atcsim/v2/atcsim.proto)
 # protoc writes into the directory but does not create it; Ninja makes output directories,
 # Makefile generators do not.
 file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/gen)
@@ -17,11 +17,11 @@ add_custom_command(
   OUTPUT ${ATCSIM_PY_PROTO_DIR}/atcsim_pb2.py ${ATCSIM_PY_PROTO_DIR}/PROTOC_VERSION
   COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/gen_py
   COMMAND protobuf::protoc -I ${CMAKE_CURRENT_SOURCE_DIR}
-          --python_out=${PROJECT_BINARY_DIR}/gen_py atcsim/v1/atcsim.proto
-  COMMAND ${CMAKE_COMMAND} -E copy ${PROJECT_BINARY_DIR}/gen_py/atcsim/v1/atcsim_pb2.py
+          --python_out=${PROJECT_BINARY_DIR}/gen_py atcsim/v2/atcsim.proto
+  COMMAND ${CMAKE_COMMAND} -E copy ${PROJECT_BINARY_DIR}/gen_py/atcsim/v2/atcsim_pb2.py
           ${ATCSIM_PY_PROTO_DIR}/atcsim_pb2.py
   COMMAND protobuf::protoc --version > ${ATCSIM_PY_PROTO_DIR}/PROTOC_VERSION
-  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/atcsim/v1/atcsim.proto
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/atcsim/v2/atcsim.proto
   COMMENT "Generating the Python protocol module")
 add_custom_target(atcsim_proto_py ALL
   DEPENDS ${ATCSIM_PY_PROTO_DIR}/atcsim_pb2.py ${ATCSIM_PY_PROTO_DIR}/PROTOC_VERSION)

@@ -6,11 +6,10 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BUILD_DIR="${ATCSIM_BUILD_DIR:-$ROOT/build}"
 VENV="${ATCSIM_VENV:-$ROOT/.venv}"
 
-# Debian packages the build and tests need (python3-dev: the headers client_py/atcsim/_wire.c
-# compiles against, for a venv made from Debian's python3).
+# Debian packages the build and tests need.
 DEB_PACKAGES=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-dev libprotobuf-dev
-  protobuf-compiler libeigen3-dev catch2 nlohmann-json3-dev libbenchmark-dev python3 python3-dev
-  python3-venv python3-pip clang-format)
+  protobuf-compiler libeigen3-dev catch2 nlohmann-json3-dev libbenchmark-dev python3 python3-venv
+  python3-pip clang-format)
 
 # Training settings for a budget of minutes instead of the paper's 30,000 episodes, chosen by
 # measurement (docs/results.md): 8 envs per step with one update per 8 env steps, a lower initial

@@ -1,4 +1,4 @@
-// atcsim-server: serves atcsim environments over ZeroMQ + Protobuf (proto/atcsim/v1).
+// atcsim-server: serves atcsim environments over ZeroMQ + Protobuf (proto/atcsim/v2).
 #include <malloc.h>
 #include <sys/resource.h>
 

@@ -1,4 +1,4 @@
-"""Whether the server at an endpoint keeps the atcsim.v1 contract: a compliance suite in the spirit
+"""Whether the server at an endpoint keeps the atcsim.v2 contract: a compliance suite in the spirit
 of dm_env_rpc's, for any atcsim server (a deployed image, a remote host, another implementation).
 
     python -m atcsim.compliance tcp://host:5555        # a line a check; exit status 1 on a failure
@@ -26,7 +26,7 @@ from atcsim.errors import AtcsimError
 from atcsim.remote_pool import Batch, RemotePool, endpoint_is_local
 from atcsim.spec import config_to_proto
 
-# The envs every v1 server serves.
+# The envs every v2 server serves.
 REQUIRED_ENVS = ("SA", "PA", "PL5", "PL20", "RE")
 # The arrays of a batch that a seeded pool must reproduce bit for bit.
 BATCH_ARRAYS = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset")
@@ -121,16 +121,14 @@ def twin_pools(session: Session):
     return conn, a, b, np.zeros((2, 5, a.spec.action_dim), np.float32)
 
 
-def step_request(pool_id: int, actions, env_ids: Sequence[int] = (),
-                 dtype: int = pb.FLOAT32) -> "pb.StepRequest":
-    """A step of pool ``pool_id`` as a message of its own, the actions' bytes as float32 under
-    the given dtype tag, whatever is wrong with their shape, dtype or ids (the client's own step
-    path would refuse some of those before sending)."""
-    actions = np.asarray(actions)
-    req = pb.StepRequest(pool_id=pool_id, env_ids=list(env_ids))
-    req.actions.dtype, req.actions.data = dtype, actions.astype("<f4").tobytes()
-    req.actions.shape[:] = actions.shape
-    return req
+def send_step(conn: Connection, pool_id: int, actions, env_ids: Sequence[int] = (),
+              reply_slot: Optional[int] = None) -> int:
+    """Sends a step of pool ``pool_id`` with ``actions`` as float32 bytes, whatever is wrong with
+    their size or ids (the client's own step path would refuse some of those before sending);
+    returns the request id."""
+    raw = np.ascontiguousarray(actions, dtype="<f4").tobytes()
+    return conn.send("step", pb.StepRequest(pool_id=pool_id, env_ids=list(env_ids)),
+                     reply_slot=reply_slot, payload=raw)
 
 
 def require_twins_agree(a: RemotePool, b: RemotePool, actions, refused: str) -> None:
@@ -167,7 +165,7 @@ def hello_declares_the_protocol_envs_and_caps(session: Session) -> None:
 def every_reply_carries_its_request_id(session: Session) -> None:
     conn = session.connection()
     sent = {conn.send("stats", pb.StatsRequest()): "OK",
-            conn.send("step", pb.StepRequest(pool_id=2**63)): "NOT_FOUND",
+            send_step(conn, 2**63, np.zeros(1, np.float32)): "NOT_FOUND",
             conn.send("hello", pb.HelloRequest()): "OK"}
     seen = {}
     for _ in sent:
@@ -196,6 +194,19 @@ def protocol_errors_get_an_error_reply(session: Session) -> None:
     r = conn.recv_raw()
     require(r.request_id == 8 and r.status.code == pb.PROTOCOL,
             f"a request with no body: {pb.StatusCode.Name(r.status.code)}, expected PROTOCOL")
+    bare = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=9)
+    bare.step.pool_id = 1
+    conn.send_raw(bare.SerializeToString())
+    r = conn.recv_raw()
+    require(r.request_id == 9 and r.status.code == pb.PROTOCOL and r.status.field == "actions",
+            f"a step without its actions frame: {pb.StatusCode.Name(r.status.code)} about "
+            f"{r.status.field!r}, expected PROTOCOL about 'actions'")
+    extra = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=10)
+    extra.hello.SetInParent()
+    conn.send_raw(extra.SerializeToString(), b"\x00" * 8)
+    r = conn.recv_raw()
+    require(r.request_id == 10 and r.status.code == pb.PROTOCOL,
+            f"a hello with a second frame: {pb.StatusCode.Name(r.status.code)}, expected PROTOCOL")
     hello(conn)  # the connection still serves
 
 
@@ -255,27 +266,29 @@ def batches_have_the_specs_shapes(session: Session) -> None:
 
 
 @check
-def same_seeds_give_the_same_bits_in_every_layout(session: Session) -> None:
+def same_seeds_give_the_same_bits_on_every_transport(session: Session) -> None:
     conn = session.connection()
     config = {"env": "PA", "num_aircraft": 8}
-    layouts = {"packed": {"shared_memory": False}, "frames": {"layout": "frames"},
-               "inline": {"layout": "inline"}}
+    transports = {"socket": {"shared_memory": False}}
     if endpoint_is_local(session.endpoint):
-        layouts["shared memory"] = {}  # the default where it works
+        transports["shared memory"] = {}  # the default where it works
     pools = {name: session.pool(conn, config, 4, seeds=[11, 12, 13, 14], **kw)
-             for name, kw in layouts.items()}
+             for name, kw in transports.items()}
     other = session.pool(conn, config, 4, seeds=[21, 22, 23, 24], shared_memory=False)
+    twin = session.pool(session.connection(), config, 4, seeds=[11, 12, 13, 14],
+                        shared_memory=False)  # on a connection of its own
+    pools["another connection"] = twin
     rng = np.random.default_rng(3)
     runs = {name: [copy_batch(p.reset())] for name, p in pools.items()}
-    require(not np.array_equal(other.reset().obs, runs["packed"][0]["obs"]),
+    require(not np.array_equal(other.reset().obs, runs["socket"][0]["obs"]),
             "other seeds gave the same first observations")
     for _ in range(12):
         actions = random_actions(other, rng)
         for name, p in pools.items():
             runs[name].append(copy_batch(p.step(actions)))
     for name, run in runs.items():
-        for k, (a, b) in enumerate(zip(run, runs["packed"])):
-            require(same_bits(a, b), f"layout {name!r} differs from 'packed' at call {k}")
+        for k, (a, b) in enumerate(zip(run, runs["socket"])):
+            require(same_bits(a, b), f"{name!r} differs from the socket at call {k}")
 
 
 @check
@@ -287,13 +300,13 @@ def refused_steps_change_nothing(session: Session) -> None:
     out_of_bounds[0, 0, 0] = a.spec.action_high * 2
     name = a.spec.action_names[-1]
 
-    def step_raw(actions, dtype=pb.FLOAT32, env_ids=()):
-        return conn.call("step", step_request(a.pool_id, actions, env_ids, dtype))
+    def step_raw(actions, env_ids=()):
+        return conn.recv(send_step(conn, a.pool_id, actions, env_ids))
 
-    expect_refusal(lambda: step_raw(good[:, :4]), "INVALID_ARGUMENT", "actions.shape",
-                   "actions of the wrong shape")
-    expect_refusal(lambda: step_raw(good, dtype=pb.FLOAT64), "INVALID_ARGUMENT",
-                   "actions.dtype", "actions of the wrong dtype")
+    expect_refusal(lambda: step_raw(good[:, :4]), "INVALID_ARGUMENT", "actions",
+                   "actions of the wrong size")
+    expect_refusal(lambda: step_raw(good.astype(np.float64).view(np.float32)),
+                   "INVALID_ARGUMENT", "actions", "float64 actions (twice the bytes)")
     expect_refusal(lambda: step_raw(bad_value), "INVALID_ARGUMENT", f"actions[1][3].{name}",
                    "a NaN action")
     expect_refusal(lambda: step_raw(out_of_bounds), "INVALID_ARGUMENT", None,
@@ -342,8 +355,8 @@ def bad_reply_slots_are_refused(session: Session) -> None:
                        f"a reply slot on a {kind} request")
     expect_refusal(with_slot("reset", pb.ResetRequest(pool_id=a.pool_id), 0),
                    "INVALID_ARGUMENT", "reply_slot", "a reset naming a slot of a pool without any")
-    expect_refusal(with_slot("step", step_request(a.pool_id, good), 0), "INVALID_ARGUMENT",
-                   "reply_slot", "a step naming a slot of a pool without any")
+    expect_refusal(lambda: conn.recv(send_step(conn, a.pool_id, good, reply_slot=0)),
+                   "INVALID_ARGUMENT", "reply_slot", "a step naming a slot of a pool without any")
     if "shared_memory" in hello(conn).capabilities:
         # Made by hand: nothing here maps the object, so the client may be on another machine.
         make = pb.MakeRequest(config=config_to_proto({"env": "SA", "num_aircraft": 3}),
@@ -495,7 +508,7 @@ def run(endpoint: str, names: Optional[Sequence[str]] = None,
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m atcsim.compliance",
-        description="Checks that the atcsim server at ENDPOINT keeps the atcsim.v1 protocol.")
+        description="Checks that the atcsim server at ENDPOINT keeps the atcsim.v2 protocol.")
     parser.add_argument("endpoint", help="e.g. tcp://127.0.0.1:5555")
     parser.add_argument("--check", action="append", choices=list(CHECKS),
                         help="run only this check (repeatable)")

@@ -9,7 +9,7 @@
 
 namespace atcsim {
 
-// Error categories; the numeric values are part of the wire protocol (atcsim.v1.StatusCode).
+// Error categories; the numeric values are part of the wire protocol (atcsim.v2.StatusCode).
 enum class StatusCode : int {
   kOk = 0,
   kInvalidArgument = 1,     // a request or configuration field holds a bad value
@@ -46,7 +46,7 @@ class Status {
   // The message; empty when ok().
   const std::string& message() const { return message_; }
   // The field the error is about, e.g. "make.num_envs"; empty when it is about no one field. A
-  // client reacts to it without parsing the message (atcsim.v1.Status.field).
+  // client reacts to it without parsing the message (atcsim.v2.Status.field).
   const std::string& field() const { return field_; }
   // This status, about `field` (an OK status stays OK and about nothing).
   Status WithField(std::string field) const {

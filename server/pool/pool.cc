@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <utility>
 
 #include "server/core/rng.h"
 #include "server/env/geometric.h"
@@ -65,34 +66,42 @@ Status Pool::ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32
   return Status::Ok();
 }
 
-void Pool::PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const {
-  const size_t b = ids.size(), a = spec().num_agents, d = spec().obs_dim;
-  out->env_ids = ids;
-  out->obs.Resize(b * a * d, b * a * d * sizeof(float) + out->obs_tail_bytes);
+Status Pool::CheckEnvIds(const std::vector<uint32_t>& env_ids) const {
+  if (env_ids.empty()) return Status::Ok();
+  std::vector<uint32_t> ids;
+  return ResolveIds(env_ids, &ids);
+}
+
+BatchView Pool::Prepare(size_t b, BatchResult* out) const {
+  const size_t a = spec().num_agents;
+  out->obs.resize(b * a * spec().obs_dim);
   out->reward.resize(b * a);
   out->terminated.resize(b * a);
   out->truncated.resize(b * a);
   out->active.resize(b * a);
   out->present.resize(b * a);
-  out->autoreset.assign(b, 0);
+  out->autoreset.resize(b);
   out->state.resize(with_state_ ? b * a * 4 : 0);
   out->episodes.clear();
+  return BatchView{out->obs.data(),        out->reward.data(),
+                   out->terminated.data(), out->truncated.data(),
+                   out->active.data(),     out->present.data(),
+                   out->autoreset.data(),  with_state_ ? out->state.data() : nullptr};
 }
 
-StepBuffers Pool::ViewFor(size_t b, BatchResult* out) const {
+StepBuffers Pool::ViewFor(size_t b, const BatchView& out) const {
   const size_t a = spec().num_agents, d = spec().obs_dim;
-  return StepBuffers{out->obs.data() + b * a * d, out->reward.data() + b * a,
-                     out->terminated.data() + b * a, out->truncated.data() + b * a,
-                     out->active.data() + b * a};
+  return StepBuffers{out.obs + b * a * d, out.reward + b * a, out.terminated + b * a,
+                     out.truncated + b * a, out.active + b * a};
 }
 
-void Pool::WriteState(int b, const Env& env, BatchResult* out) const {
+void Pool::WriteState(size_t b, const Env& env, const BatchView& out) const {
   const int a = spec().num_agents;
   const Simulator& sim = env.sim();
-  uint8_t* present = out->present.data() + static_cast<size_t>(b) * a;
+  uint8_t* present = out.present + b * a;
   for (int i = 0; i < a; ++i) present[i] = sim.present(i) ? 1 : 0;
   if (!with_state_) return;
-  double* s = out->state.data() + static_cast<size_t>(b) * a * 4;
+  double* s = out.state + b * a * 4;
   for (int i = 0; i < a; ++i, s += 4) {
     s[0] = sim.x(i);
     s[1] = sim.y(i);
@@ -107,8 +116,28 @@ uint64_t Pool::TakeNextSeed(int env_id) {
   return seed;
 }
 
-Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, ThreadPool* threads,
+Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& spec, ThreadPool* threads,
                    BatchResult* out) {
+  BatchResult& next = spare_;
+  const BatchView view = Prepare(BatchSize(env_ids), &next);
+  ATCSIM_RETURN_IF_ERROR(Reset(env_ids, spec, threads, view));
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &next.env_ids));
+  std::swap(next, *out);  // only now: a refused call leaves *out as it was
+  return Status::Ok();
+}
+
+Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
+                  ThreadPool* threads, BatchResult* out) {
+  BatchResult& next = spare_;
+  const BatchView view = Prepare(BatchSize(env_ids), &next);
+  ATCSIM_RETURN_IF_ERROR(Step(env_ids, actions, num_actions, threads, view, &next.episodes));
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &next.env_ids));
+  std::swap(next, *out);
+  return Status::Ok();
+}
+
+Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, ThreadPool* threads,
+                   const BatchView& out) {
   std::vector<uint32_t> ids;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
   const size_t n = ids.size();
@@ -153,7 +182,7 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
                     "env " + std::to_string(ids[b]) + ": " + statuses_[b].message());
     }
   }
-  PrepareOutput(ids, out);
+  std::fill_n(out.autoreset, n, 0);
   threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
     for (int b = begin; b < end; ++b) {
       const StepBuffers view = ViewFor(b, out);
@@ -166,7 +195,8 @@ Status Pool::Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& rs, Th
 }
 
 Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
-                  ThreadPool* threads, BatchResult* out) {
+                  ThreadPool* threads, const BatchView& out,
+                  std::vector<FinishedEpisode>* episodes) {
   std::vector<uint32_t>& ids = ids_;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
   const size_t n = ids.size(), a = spec().num_agents;
@@ -204,7 +234,7 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   }
   for (size_t r : resetting) TakeNextSeed(ids[r]);
 
-  PrepareOutput(ids, out);
+  episodes->clear();
   std::vector<uint8_t>& finished = finished_;
   finished.assign(n, 0);
   std::vector<EpisodeMetrics>& closed = closed_;  // the episode an autoreset closes
@@ -216,17 +246,18 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
       if (env.episode_over()) {
         closed[b] = env.metrics();
         env.ResetToScenario(scenarios_[b], view);
-        out->autoreset[b] = 1;
+        out.autoreset[b] = 1;
       } else {
         env.StepValidated(actions + b * per_env, view);  // validated above: cannot fail
+        out.autoreset[b] = 0;
         finished[b] = env.episode_over();
       }
       WriteState(b, env, out);
     }
   });
   for (size_t b = 0; b < n; ++b) {
-    if (out->autoreset[b]) out->episodes.push_back({ids[b], true, closed[b]});
-    if (finished[b]) out->episodes.push_back({ids[b], false, envs_[ids[b]]->metrics()});
+    if (out.autoreset[b]) episodes->push_back({ids[b], true, closed[b]});
+    if (finished[b]) episodes->push_back({ids[b], false, envs_[ids[b]]->metrics()});
   }
   return Status::Ok();
 }

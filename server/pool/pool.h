@@ -10,7 +10,6 @@
 #include <vector>
 
 #include "server/env/env.h"
-#include "server/pool/float_array.h"
 #include "server/pool/thread_pool.h"
 
 namespace atcsim {
@@ -23,24 +22,32 @@ struct FinishedEpisode {
   EpisodeMetrics metrics;
 };
 
-// Output of one batched call, for B envs in request order. The service keeps one per pool and
-// reuses it across calls, so its large arrays are allocated once (small per-call bookkeeping,
-// such as the resolved env ids, is still allocated per call). A reply may take the observations'
-// block over (FloatArray::Release); the next call then allocates a new one.
+// Where one batched call writes its B envs' outputs, in request order: memory the caller owns
+// (a reply's blob, a shared-memory slot, or a BatchResult's arrays). The pool writes every
+// element.
+struct BatchView {
+  float* obs = nullptr;           // [B, A, obs_dim]
+  float* reward = nullptr;        // [B, A]
+  uint8_t* terminated = nullptr;  // [B, A]
+  uint8_t* truncated = nullptr;   // [B, A]
+  uint8_t* active = nullptr;      // [B, A]
+  uint8_t* present = nullptr;     // [B, A] still in the simulation after the call
+  uint8_t* autoreset = nullptr;   // [B]
+  double* state = nullptr;        // [B, A, 4] x, y, heading, present (pools with state only)
+};
+
+// A batched call's outputs in arrays of their own, for tests and tools.
 struct BatchResult {
   std::vector<uint32_t> env_ids;
-  FloatArray obs;                         // [B, A, obs_dim]
-  std::vector<float> reward;              // [B, A]
-  std::vector<uint8_t> terminated;        // [B, A]
-  std::vector<uint8_t> truncated;         // [B, A]
-  std::vector<uint8_t> active;            // [B, A]
-  std::vector<uint8_t> present;           // [B, A] still in the simulation after the call
-  std::vector<uint8_t> autoreset;         // [B]
-  std::vector<double> state;              // [B, A, 4] x, y, heading, present (with_state only)
-  std::vector<FinishedEpisode> episodes;  // in request order
-  // Bytes the owner wants free behind the observations in their block (set once; the pool
-  // leaves it alone): room to pack the other arrays there for a reply that sends the block.
-  size_t obs_tail_bytes = 0;
+  std::vector<float> obs;
+  std::vector<float> reward;
+  std::vector<uint8_t> terminated;
+  std::vector<uint8_t> truncated;
+  std::vector<uint8_t> active;
+  std::vector<uint8_t> present;
+  std::vector<uint8_t> autoreset;
+  std::vector<double> state;  // empty without state
+  std::vector<FinishedEpisode> episodes;
 };
 
 // How a Reset picks scenarios; at most one of seeds / scenario set is given.
@@ -72,13 +79,30 @@ class Pool {
   // The env at an id (for tests and tools).
   const Env& env(int id) const { return *envs_[id]; }
 
-  // Resets the given envs (empty: all). All-or-nothing: on error no env changes.
+  // OK when `env_ids` names envs of this pool, each once (empty: all); else the error that
+  // Reset and Step would give, naming the entry.
+  Status CheckEnvIds(const std::vector<uint32_t>& env_ids) const;
+  // How many envs a call naming `env_ids` covers (empty: all): B of its outputs.
+  size_t BatchSize(const std::vector<uint32_t>& env_ids) const {
+    return env_ids.empty() ? envs_.size() : env_ids.size();
+  }
+
+  // Resets the given envs (empty: all) into `out`, sized for BatchSize(env_ids). All-or-nothing:
+  // on error no env changes (`out` may have been written).
+  Status Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& spec, ThreadPool* threads,
+               const BatchView& out);
+
+  // Steps the given envs (empty: all) with actions [B, A, action_dim] into `out` and sets
+  // *episodes to the episodes the call ends or closes. An env whose episode has ended is reset
+  // instead (autoreset[b] = 1) and its action ignored. All-or-nothing: every id, the action
+  // count and every value are checked before any env moves.
+  Status Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
+              ThreadPool* threads, const BatchView& out, std::vector<FinishedEpisode>* episodes);
+
+  // Reset and Step into a BatchResult's own arrays (resized; env_ids set). A refused call leaves
+  // *out as it was.
   Status Reset(const std::vector<uint32_t>& env_ids, const ResetSpec& spec, ThreadPool* threads,
                BatchResult* out);
-
-  // Steps the given envs (empty: all) with actions [B, A, action_dim]. An env whose episode has
-  // ended is reset instead (autoreset[b] = 1) and its action ignored. All-or-nothing: every id,
-  // the action count and every value are checked before any env moves.
   Status Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
               ThreadPool* threads, BatchResult* out);
 
@@ -90,11 +114,12 @@ class Pool {
  private:
   Pool(std::vector<std::unique_ptr<Env>> envs, std::vector<uint64_t> next_seeds, bool with_state);
   Status ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32_t>* ids) const;
-  void PrepareOutput(const std::vector<uint32_t>& ids, BatchResult* out) const;
+  // Sizes a BatchResult for B envs and returns the view of its arrays.
+  BatchView Prepare(size_t b, BatchResult* out) const;
   // The slice of `out` that batch position b writes.
-  StepBuffers ViewFor(size_t b, BatchResult* out) const;
+  StepBuffers ViewFor(size_t b, const BatchView& out) const;
   // Writes the per-aircraft outputs that come from the simulator: present and (optionally) state.
-  void WriteState(int b, const Env& env, BatchResult* out) const;
+  void WriteState(size_t b, const Env& env, const BatchView& out) const;
   uint64_t TakeNextSeed(int env_id);
 
   std::vector<std::unique_ptr<Env>> envs_;
@@ -107,6 +132,7 @@ class Pool {
   std::vector<size_t> resetting_;       // batch positions an autoreset restarts
   std::vector<uint8_t> finished_;       // batch positions whose episode the step ended
   std::vector<EpisodeMetrics> closed_;  // the episode an autoreset closes, by position
+  BatchResult spare_;                   // what a BatchResult call writes before it swaps
 };
 
 }  // namespace atcsim

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstdlib>
 #include <cstring>
 #include <iterator>
 #include <memory>
@@ -39,17 +40,17 @@ struct Counted {
 void FreeCounted(void* data, void* hint) {
   const Counted counted = *static_cast<Counted*>(hint);
   delete static_cast<Counted*>(hint);
-  FreeFloatBlock(data);
+  FreeReplyBlob(data);
   // The callback's last touch of the counter: the serve loop erases a counter it sees at zero.
   counted.unsent->fetch_sub(static_cast<int64_t>(counted.size), std::memory_order_release);
 }
 
-// Sends `block` (AllocateFloatBlock's, or one the service handed over with TakeFrameBlock)
-// without a copy; the message owns it from here, even if this throws.
+// Sends `block` (one the service handed over with TakeReplyBlob, or malloc's) without a copy; the
+// message owns it from here, even if this throws.
 zmq::message_t CountedMessage(void* block, size_t size, std::atomic<int64_t>* unsent) {
   Counted* counted = new (std::nothrow) Counted{unsent, size};
   if (counted == nullptr) {
-    FreeFloatBlock(block);
+    FreeReplyBlob(block);
     throw std::bad_alloc();
   }
   unsent->fetch_add(static_cast<int64_t>(size), std::memory_order_relaxed);
@@ -63,7 +64,9 @@ zmq::message_t CountedMessage(void* block, size_t size, std::atomic<int64_t>* un
 
 // A new counted message of `size` bytes for the caller to fill.
 zmq::message_t CountedMessage(size_t size, std::atomic<int64_t>* unsent) {
-  return CountedMessage(AllocateFloatBlock(size), size, unsent);
+  void* block = std::malloc(size > 0 ? size : 1);
+  if (block == nullptr) throw std::bad_alloc();
+  return CountedMessage(block, size, unsent);
 }
 
 }  // namespace
@@ -189,42 +192,35 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
     if (frames.empty()) continue;
     const std::string identity = frames[0].to_string();
     const std::string* reply;
-    if (frames.size() != 2) {
-      // A DEALER sends exactly one payload frame; anything else is not our protocol.
-      LogF("atcsim-server: client %s sent %zu frames, expected 1; refused", Hex(identity).c_str(),
-           frames.size() - 1);
+    if (frames.size() != 2 && frames.size() != 3) {
+      // A DEALER sends a request as one or two frames; anything else is not our protocol.
+      LogF("atcsim-server: client %s sent %zu frames, expected 1 or 2; refused",
+           Hex(identity).c_str(), frames.size() - 1);
       reply = &service_.ErrorResponse(
-          0, Status(StatusCode::kProtocol,
-                    "expected one frame per request, got " + std::to_string(frames.size() - 1)));
+          0, Status(StatusCode::kProtocol, "expected a request of one or two frames, got " +
+                                               std::to_string(frames.size() - 1)));
     } else {
-      reply = &service_.Handle(identity, frames[1].data(), frames[1].size(), now,
+      const FrameBytes header{frames[1].data(), frames[1].size()};
+      const FrameBytes payload =
+          frames.size() == 3 ? FrameBytes{frames[2].data(), frames[2].size()} : FrameBytes{};
+      reply = &service_.Handle(identity, header, frames.size() == 3 ? &payload : nullptr, now,
                                sockets_->UnsentBytes(identity, max_unsent_reply_bytes_));
     }
     const double send_start = NowSeconds();
     try {
-      // The pieces point into the pool's result, which the next Handle may overwrite: each is
-      // copied into its frame's message here, before anything else runs, unless the service
-      // hands over a block that holds the frame whole.
-      const std::vector<TensorFrame>& pieces = service_.reply_frames();
+      // The blob is handed over whole, so it is never copied; the header is small.
+      size_t blob_bytes = 0;
+      void* blob = service_.TakeReplyBlob(&blob_bytes);
+      std::unique_ptr<void, void (*)(void*)> owned(blob, FreeReplyBlob);
       const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
       std::atomic<int64_t>* unsent = &sockets_->For(identity)->unsent;
       router.send(zmq::buffer(identity), more);
       zmq::message_t head = CountedMessage(reply->size(), unsent);
       std::memcpy(head.data(), reply->data(), reply->size());
-      router.send(head, pieces.empty() ? zmq::send_flags::dontwait : more);
-      for (size_t first = 0; first < pieces.size();) {
-        const size_t last = LastPieceOfFrame(pieces, first);
-        size_t block_bytes = 0;
-        void* block = service_.TakeFrameBlock(pieces[first].frame, &block_bytes);
-        zmq::message_t frame;
-        if (block != nullptr) {
-          frame = CountedMessage(block, block_bytes, unsent);
-        } else {
-          frame = CountedMessage(pieces[last].offset + pieces[last].size, unsent);
-          WriteFramePieces(&pieces[first], &pieces[last] + 1, static_cast<char*>(frame.data()));
-        }
-        first = last + 1;
-        router.send(frame, first < pieces.size() ? more : zmq::send_flags::dontwait);
+      router.send(head, blob == nullptr ? zmq::send_flags::dontwait : more);
+      if (blob != nullptr) {
+        zmq::message_t frame = CountedMessage(owned.release(), blob_bytes, unsent);
+        router.send(frame, zmq::send_flags::dontwait);
       }
     } catch (const zmq::error_t& e) {
       LogF("atcsim-server: reply to %s dropped: %s", Hex(identity).c_str(), e.what());

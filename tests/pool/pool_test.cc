@@ -253,7 +253,7 @@ TEST_CASE("Pool calls are all-or-nothing") {
   CHECK(listed.message() == "env 2 has not been reset");
   CHECK(listed.field() == "env_ids[0]");
   REQUIRE(pool->Reset({}, ResetSpec{}, &tp, &r).ok());
-  const std::vector<float> obs = r.obs.ToVector();
+  const std::vector<float> obs = r.obs;
   SECTION("one bad action refuses the batch") {
     a[4 * 5 * 2 - 1] = NAN;
     Status s = pool->Step({}, a.data(), a.size(), &tp, &r);
@@ -308,7 +308,7 @@ TEST_CASE("Pool calls are all-or-nothing") {
     CHECK_THAT(s.message(), Catch::Contains("scenario_indices[3]"));
     CHECK(s.field() == "scenario_indices[3]");
   }
-  CHECK(r.obs.ToVector() == obs);  // the output buffers were not touched either
+  CHECK(r.obs == obs);  // the output buffers were not touched either
 }
 
 TEST_CASE("Reset to the test set gives the set's scenarios") {
@@ -341,42 +341,58 @@ TEST_CASE("Pool creation refuses bad configs and unmeetable densities") {
         StatusCode::kInvalidArgument);
 }
 
-TEST_CASE("Every call writes every observation, so a handed-over block needs no zeroing") {
-  // The service sends the observations' block and the pool's next call gets an uninitialised
-  // one (FloatArray does not zero it): a value left unwritten would leak an older reply's bytes.
-  // Here the second pool's block is replaced by one full of NaN before every call, and its
-  // results must equal those of a pool that keeps its block.
+TEST_CASE("Every call writes every output, so a fresh reply blob needs no zeroing") {
+  // The service gives each reply a new, uninitialised blob (or a reply slot holding an older
+  // reply): a value left unwritten would leak an older reply's bytes. Here the second pool writes
+  // into arrays poisoned before every call, and its results must equal those of a pool that
+  // writes into its own BatchResult.
   ThreadPool tp(1);
   for (const std::string& name : EnvNames()) {
     INFO(name);
-    std::unique_ptr<Pool> kept, replaced;
-    REQUIRE(Pool::Create(Config(name, 10), 4, {}, 9, false, &kept).ok());
-    REQUIRE(Pool::Create(Config(name, 10), 4, {}, 9, false, &replaced).ok());
-    BatchResult a, b;
-    b.obs_tail_bytes = 64;
-    auto poison = [&b](size_t n) {
-      FreeFloatBlock(b.obs.Release());
-      b.obs.Resize(n, n * sizeof(float) + b.obs_tail_bytes);
-      for (size_t i = 0; i < n; ++i) b.obs[i] = NAN;
+    std::unique_ptr<Pool> kept, poisoned;
+    REQUIRE(Pool::Create(Config(name, 10), 4, {}, 9, true, &kept).ok());
+    REQUIRE(Pool::Create(Config(name, 10), 4, {}, 9, true, &poisoned).ok());
+    const size_t slots = 4 * kept->spec().num_agents;
+    std::vector<float> obs(slots * kept->spec().obs_dim), reward(slots);
+    std::vector<uint8_t> terminated(slots), truncated(slots), active(slots), present(slots),
+        autoreset(4);
+    std::vector<double> state(slots * 4);
+    const BatchView view{obs.data(),    reward.data(),  terminated.data(), truncated.data(),
+                         active.data(), present.data(), autoreset.data(),  state.data()};
+    auto poison = [&] {
+      std::fill(obs.begin(), obs.end(), NAN);
+      std::fill(reward.begin(), reward.end(), NAN);
+      std::fill(state.begin(), state.end(), NAN);
+      for (auto* flags : {&terminated, &truncated, &active, &present, &autoreset}) {
+        std::fill(flags->begin(), flags->end(), 0xAB);
+      }
     };
-    const size_t n = 4 * kept->spec().num_agents * kept->spec().obs_dim;
+    auto same = [&](const BatchResult& a) {
+      return std::memcmp(a.obs.data(), obs.data(), obs.size() * sizeof(float)) == 0 &&
+             std::memcmp(a.reward.data(), reward.data(), reward.size() * sizeof(float)) == 0 &&
+             std::memcmp(a.state.data(), state.data(), state.size() * sizeof(double)) == 0 &&
+             a.terminated == terminated && a.truncated == truncated && a.active == active &&
+             a.present == present && a.autoreset == autoreset;
+    };
+    BatchResult a;
     REQUIRE(kept->Reset({}, ResetSpec{}, &tp, &a).ok());
-    poison(n);
-    REQUIRE(replaced->Reset({}, ResetSpec{}, &tp, &b).ok());
-    CHECK(std::memcmp(a.obs.data(), b.obs.data(), n * sizeof(float)) == 0);
+    poison();
+    REQUIRE(poisoned->Reset({}, ResetSpec{}, &tp, view).ok());
+    CHECK(same(a));
     Rng rng(5);
-    std::vector<float> actions(4 * kept->spec().num_agents * kept->spec().action_dim);
+    std::vector<float> actions(slots * kept->spec().action_dim);
+    std::vector<FinishedEpisode> episodes;
     int autoresets = 0;
     for (int step = 0; step < 400; ++step) {  // every env ends an episode by then
       for (float& x : actions) x = static_cast<float>(rng.Uniform(-1, 1));
       REQUIRE(kept->Step({}, actions.data(), actions.size(), &tp, &a).ok());
-      poison(n);
-      REQUIRE(replaced->Step({}, actions.data(), actions.size(), &tp, &b).ok());
-      REQUIRE(b.obs.size() == n);
-      REQUIRE(std::memcmp(a.obs.data(), b.obs.data(), n * sizeof(float)) == 0);
+      poison();
+      REQUIRE(poisoned->Step({}, actions.data(), actions.size(), &tp, view, &episodes).ok());
+      REQUIRE(same(a));
+      REQUIRE(episodes.size() == a.episodes.size());
       for (uint8_t r : a.autoreset) autoresets += r;
     }
-    CHECK(autoresets > 0);  // the reset path wrote into a poisoned block too
+    CHECK(autoresets > 0);  // the reset path wrote into poisoned arrays too
   }
 }
 

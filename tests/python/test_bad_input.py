@@ -10,7 +10,7 @@ import zmq
 
 import atcsim
 from atcsim._proto import pb
-from atcsim.compliance import step_request  # the suite's: a step whatever is wrong with it
+from atcsim.compliance import send_step  # the suite's: a step whatever is wrong with it
 from atcsim.connection import PROTOCOL_VERSION, Connection
 
 
@@ -34,10 +34,19 @@ def make_pool(conn, env="SA", aircraft=5, envs=2):
     return made.pool_id
 
 
+def step(conn, pool_id, actions, env_ids=()):
+    """A step of ``actions`` as float32, whatever is wrong with it; its (batch, blob)."""
+    return conn.recv_with_blob(send_step(conn, pool_id, actions, env_ids))
+
+
+def call_step(conn, pool_id, actions, env_ids=()):
+    return step(conn, pool_id, actions, env_ids)[0]
+
+
 def still_works(conn, pool_id, steps_before):
     """A good step succeeds and the pool's env step count moved by exactly one."""
-    out = conn.call("step", step_request(pool_id, np.full((2, 5, 2), -1, np.float32)))
-    assert out.obs.shape[:] == [2, 5, 36]
+    out, blob = step(conn, pool_id, np.full((2, 5, 2), -1, np.float32))
+    assert out.num_envs == 2 and len(blob) > 2 * 5 * 36 * 4
     stats = conn.call("stats", pb.StatsRequest())
     assert stats.env_steps == steps_before + 2
 
@@ -67,8 +76,8 @@ def test_garbage_bytes(conn):
 
 def test_unknown_message_and_missing_body(conn):
     pool = make_pool(conn)
-    # Field 99 is unknown to v1; the envelope then has no body.
-    resp = raw_response(conn, bytes([0x08, 0x01, 0x10, 0x05]) + b"\x9a\x06\x02hi")
+    # Field 99 is unknown to v2; the envelope then has no body.
+    resp = raw_response(conn, bytes([0x08, PROTOCOL_VERSION, 0x10, 0x05]) + b"\x9a\x06\x02hi")
     assert resp.status.code == pb.PROTOCOL and "no body" in resp.status.message
     assert resp.request_id == 5
     still_works(conn, pool, 0)
@@ -79,7 +88,8 @@ def test_wrong_protocol_version(conn):
     req = pb.Request(protocol_version=PROTOCOL_VERSION + 1, request_id=3)
     req.stats.SetInParent()
     resp = raw_response(conn, req.SerializeToString())
-    assert resp.status.code == pb.PROTOCOL and "protocol_version=2" in resp.status.message
+    assert resp.status.code == pb.PROTOCOL
+    assert f"protocol_version={PROTOCOL_VERSION + 1}" in resp.status.message
     assert resp.status.field == "protocol_version"
     still_works(conn, pool, 0)
 
@@ -88,9 +98,9 @@ def test_unknown_pool_and_env_ids(conn):
     pool = make_pool(conn)
     expect_error(lambda: conn.call("reset", pb.ResetRequest(pool_id=12345)), "NOT_FOUND",
                  "pool_id=12345", field="pool_id")
-    expect_error(lambda: conn.call("step", step_request(pool, np.zeros((1, 5, 2)), [7])),
+    expect_error(lambda: call_step(conn, pool, np.zeros((1, 5, 2)), [7]),
                  "NOT_FOUND", "env_ids[0]=7", field="env_ids[0]")
-    expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 2)), [1, 1])),
+    expect_error(lambda: call_step(conn, pool, np.zeros((2, 5, 2)), [1, 1]),
                  "INVALID_ARGUMENT", "twice", field="env_ids[1]")
     still_works(conn, pool, 0)
 
@@ -115,24 +125,20 @@ def test_bad_resets(conn):
     # None of them reset anything: the pool steps on exactly as its untouched twin does.
     actions = np.full((2, 5, 2), 0.5, np.float32)
     for _ in range(3):
-        out = conn.call("step", step_request(pool, actions))
-        want = conn.call("step", step_request(twin, actions))
-        assert out.obs.data == want.obs.data
+        assert step(conn, pool, actions)[1].bytes == step(conn, twin, actions)[1].bytes
     still_works(conn, pool, 12)
 
 
-def test_wrong_shape_and_dtype(conn):
+def test_actions_of_the_wrong_size(conn):
     pool = make_pool(conn)
-    expect_error(lambda: conn.call("step", step_request(pool, np.zeros((2, 5, 1)))),
-                 "INVALID_ARGUMENT", "actions.shape=[2,5,1]", field="actions.shape")
-    req = step_request(pool, np.zeros((2, 5, 2)))
-    req.actions.dtype = pb.FLOAT64
-    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.dtype=FLOAT64",
-                 field="actions.dtype")
-    req = step_request(pool, np.zeros((2, 5, 2)))
-    req.actions.data = req.actions.data[:-4]
-    expect_error(lambda: conn.call("step", req), "INVALID_ARGUMENT", "actions.data.size",
-                 field="actions.data.size")
+    expect_error(lambda: call_step(conn, pool, np.zeros((2, 5, 1))), "INVALID_ARGUMENT",
+                 "actions=40 bytes: must be 2 envs x 5 agents x 2 x 4 bytes (float32) = 80",
+                 field="actions")
+    doubles = np.zeros((2, 5, 2)).view(np.float32)  # float64 actions: twice the bytes
+    expect_error(lambda: call_step(conn, pool, doubles), "INVALID_ARGUMENT", "actions=160 bytes",
+                 field="actions")
+    expect_error(lambda: call_step(conn, pool, np.zeros(19)), "INVALID_ARGUMENT",
+                 "actions=76 bytes", field="actions")
     still_works(conn, pool, 0)
 
 
@@ -143,7 +149,7 @@ def test_bad_action_values(conn, value, fragment):
     a = np.full((2, 5, 2), -1, np.float32)
     a[1, 3, 1] = value
     # Row 1 of the batch's actions, agent 3, its second action (turn).
-    expect_error(lambda: conn.call("step", step_request(pool, a)), "INVALID_ARGUMENT",
+    expect_error(lambda: call_step(conn, pool, a), "INVALID_ARGUMENT",
                  "actions[1][3].turn=" + fragment, field="actions[1][3].turn")
     still_works(conn, pool, 0)
 
@@ -196,9 +202,9 @@ def test_invalid_configs(conn):
 def test_step_before_reset(conn):
     made = conn.call("make", pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=5),
                                             num_envs=2))
-    expect_error(lambda: conn.call("step", step_request(made.pool_id, np.zeros((2, 5, 2)))),
+    expect_error(lambda: call_step(conn, made.pool_id, np.zeros((2, 5, 2))),
                  "FAILED_PRECONDITION", "has not been reset", field="")
-    expect_error(lambda: conn.call("step", step_request(made.pool_id, np.zeros((1, 5, 2)), [1])),
+    expect_error(lambda: call_step(conn, made.pool_id, np.zeros((1, 5, 2)), [1]),
                  "FAILED_PRECONDITION", "env 1 has not been reset", field="env_ids[0]")
 
 
@@ -206,14 +212,14 @@ def test_a_multipart_message_gets_an_error_and_other_clients_are_unaffected(smal
     ctx = zmq.Context.instance()
     rogue = ctx.socket(zmq.DEALER)
     rogue.connect(small_server.endpoint)
-    rogue.send_multipart([b"one", b"two"])
+    rogue.send_multipart([b"one", b"two", b"three"])
     assert rogue.poll(5000)
     resp = pb.Response()
     resp.ParseFromString(rogue.recv())
     assert resp.status.code == pb.PROTOCOL
     rogue.close(0)
     with Connection(small_server.endpoint) as good:
-        assert good.call("hello", pb.HelloRequest()).protocol_version == 1
+        assert good.call("hello", pb.HelloRequest()).protocol_version == PROTOCOL_VERSION
 
 
 def suppressed_count(line):
@@ -237,7 +243,7 @@ def test_a_client_flooding_bad_input_gets_every_error_but_the_log_stays_bounded(
         if k % 6:
             rogue.send(not_utf8)
         else:
-            rogue.send_multipart([b"one", b"two"])
+            rogue.send_multipart([b"one", b"two", b"three"])
         assert rogue.poll(5000)
         resp = pb.Response()
         resp.ParseFromString(rogue.recv())
@@ -262,9 +268,9 @@ def test_a_client_flooding_bad_input_gets_every_error_but_the_log_stays_bounded(
     assert suppressed > 0
     assert len(lines) <= 10 + 5 * elapsed + 1, (len(lines), elapsed)
     assert any("invalid UTF-8" in line and "protobuf" in line for line in lines)
-    assert any("expected 1; refused" in line for line in lines)
+    assert any("expected 1 or 2; refused" in line for line in lines)
     with Connection(server.endpoint) as good:
-        assert good.call("hello", pb.HelloRequest()).protocol_version == 1
+        assert good.call("hello", pb.HelloRequest()).protocol_version == PROTOCOL_VERSION
 
 
 def rss_mb(pid):
@@ -286,24 +292,27 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
     lazy.setsockopt(zmq.RCVBUF, 1 << 16)
     lazy.connect(server.endpoint)
 
-    def call(request_id, **body):
-        lazy.send(pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id,
-                             **body).SerializeToString())
+    def call(request_id, payload=None, **body):
+        header = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id,
+                            **body).SerializeToString()
+        lazy.send_multipart([header] if payload is None else [header, payload])
         assert lazy.poll(30000)
+        frames = lazy.recv_multipart()
         response = pb.Response()
-        response.ParseFromString(lazy.recv_multipart()[0])
+        response.ParseFromString(frames[0])
         assert response.status.code == pb.OK, response.status
-        return response
+        return response, frames[1:]
 
-    made = call(1000, make=pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=20),
-                                          num_envs=256, base_seed=1))
+    made, _ = call(1000, make=pb.MakeRequest(config=pb.EnvConfig(env="SA", num_aircraft=20),
+                                             num_envs=256, base_seed=1))
     call(1001, reset=pb.ResetRequest(pool_id=made.make.pool_id))
-    request = step_request(made.make.pool_id, np.zeros((256, 20, 2), np.float32))
+    request = pb.StepRequest(pool_id=made.make.pool_id)
+    actions = np.zeros((256, 20, 2), np.float32).tobytes()
     rss_before = rss_mb(server.process.pid)
     for request_id in range(1, 401):
         envelope = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=request_id)
         envelope.step.CopyFrom(request)
-        lazy.send(envelope.SerializeToString())
+        lazy.send_multipart([envelope.SerializeToString(), actions])
     with Connection(server.endpoint, timeout_s=10) as other:
         deadline = time.monotonic() + 120
         asked = 1  # stats requests count themselves
@@ -313,7 +322,7 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
             asked += 1
         grown = rss_mb(server.process.pid) - rss_before
         # Another client is served meanwhile.
-        assert other.call("hello", pb.HelloRequest()).protocol_version == 1
+        assert other.call("hello", pb.HelloRequest()).protocol_version == PROTOCOL_VERSION
     reply_mb = 256 * 20 * 36 * 4 / 1e6
     assert grown < 400 * reply_mb / 3, grown  # unbounded, all 400 replies would be held
 
@@ -335,10 +344,11 @@ def test_a_client_that_does_not_read_its_replies_cannot_exhaust_the_servers_memo
     # The operator hears of it once, not once per refusal.
     logged = [line for line in server.stderr_lines if "bytes of replies unsent" in line]
     assert 1 <= len(logged) <= 3 and f"--max-unsent-reply-bytes={cap}" in logged[0], logged
-    stats = call(1002, stats=pb.StatsRequest()).stats
+    stats = call(1002, stats=pb.StatsRequest())[0].stats
     assert stats.env_steps == 256 * stepped  # the refused steps changed nothing
-    out = call(1003, step=request).step  # read up: the client may step again
-    assert out.obs.shape[:] == [256, 20, 36]
+    out, blob = call(1003, actions, step=request)  # read up: the client may step again
+    assert out.step.num_envs == 256 and len(blob) == 1
+    assert len(blob[0]) > 256 * 20 * 36 * 4
     lazy.close(0)
 
 
@@ -368,8 +378,9 @@ def test_a_client_sending_faster_than_the_server_steps_is_held_back_not_queued_i
     pool_id = answer().make.pool_id
     send(1001, reset=pb.ResetRequest(pool_id=pool_id))
     answer()
-    step = step_request(pool_id, np.zeros((4096, 20, 2), np.float32))
-    payload = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=1, step=step)
+    payload = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=1,
+                         step=pb.StepRequest(pool_id=pool_id))
+    actions = np.zeros((4096, 20, 2), np.float32).tobytes()
     # Each takes the server tens of ms, so it falls behind at once. ~650 KB each: the kernel's
     # socket buffers on the two sides hold ten or so, the server 16, the client 4. Replies are
     # read as they come, so what counts is how far the sends get ahead of them, whatever the
@@ -379,7 +390,7 @@ def test_a_client_sending_faster_than_the_server_steps_is_held_back_not_queued_i
     while sent < 300 and time.monotonic() < deadline:
         payload.request_id = sent + 1
         try:
-            eager.send(payload.SerializeToString(), zmq.NOBLOCK)
+            eager.send_multipart([payload.SerializeToString(), actions], zmq.NOBLOCK)
             sent += 1
         except zmq.Again:
             time.sleep(0.001)

@@ -124,10 +124,33 @@ def test_server_ab_round_trip_times_both_builds_against_the_echo():
     assert re.search(r"raw zmq echo median +\d+\.\d+ us +p99 +\d+\.\d+ us\n", out)
     for build in ("baseline", "candidate"):
         assert re.search(rf"{build} +median +\d+\.\d+ us +p99 +\d+\.\d+ us +ratio \d+\.\d+x / "
-                         rf"\d+\.\d+x +server's own: handle +\d+\.\d+ us \+ send +\d+\.\d+ us\n",
-                         out)
+                         rf"\d+\.\d+x\n", out)
     assert re.search(r"candidate's block median below the baseline's in [0-2] of 2 blocks; "
                      r"host steal (\d+%|n/a)\n", out)
+
+
+def test_server_ab_drives_each_build_with_the_client_it_names(tmp_path):
+    """--baseline-client: the baseline's cells run in a worker that imports that client (here a
+    copy of this tree's that says which it is), the candidate's in one that imports this
+    tree's; a directory that holds no client is refused."""
+    import shutil
+
+    copy = tmp_path / "client_py"
+    shutil.copytree(REPO / "client_py" / "atcsim", copy / "atcsim")
+    marker = tmp_path / "imported"
+    with open(copy / "atcsim" / "__init__.py", "a") as f:
+        f.write(f"\nopen({str(marker)!r}, 'w').write(__file__)\n")
+    binary = str(REPO / "build" / "atcsim-server")
+    out = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), binary, binary,
+                          "--baseline-client", str(copy), "--envs", "2", "--threads", "1",
+                          "--rounds", "1", "--seconds", "0.1"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "--threads 1: candidate / baseline" in out
+    assert marker.read_text().startswith(str(copy))
+    run = subprocess.run([sys.executable, str(REPO / "bench" / "server_ab.py"), binary, binary,
+                          "--candidate-client", str(tmp_path / "nothing")],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and "not a client_py directory" in run.stderr
 
 
 def test_server_ab_refuses_too_few_round_trips():

@@ -18,7 +18,8 @@ from conftest import BUILD, REPO
 
 class TamperingProxy:
     """A ROUTER in front of a server: one DEALER to the server per client identity (so the server
-    still tells clients apart), each reply's first frame passed through ``tamper(response)``."""
+    still tells clients apart), each reply passed through ``tamper(response, blob)``: its first
+    frame parsed, and its second (a bytearray, or None) to change in place."""
 
     def __init__(self, backend, tamper):
         self._context = zmq.Context()
@@ -50,9 +51,11 @@ class TamperingProxy:
                     head, *rest = sock.recv_multipart()
                     response = pb.Response()
                     response.ParseFromString(head)
-                    self._tamper(response)
+                    blob = bytearray(rest[0]) if rest else None
+                    self._tamper(response, blob)
                     self._front.send_multipart(
-                        [identity_of[sock], response.SerializeToString(), *rest])
+                        [identity_of[sock], response.SerializeToString()] +
+                        ([] if blob is None else [bytes(blob)]))
         for dealer in dealers.values():
             dealer.close()
 
@@ -63,83 +66,70 @@ class TamperingProxy:
         self._context.term()
 
 
-def no_change(response):
+def no_change(response, blob):
     pass
 
 
-def hello_of_another_version(response):
+def hello_of_another_version(response, blob):
     if response.HasField("hello"):
         response.hello.protocol_version += 1
 
 
-def shifted_request_ids(response):
+def shifted_request_ids(response, blob):
     response.request_id += 1000
 
 
-def protocol_errors_as_invalid_arguments(response):
+def protocol_errors_as_invalid_arguments(response, blob):
     if response.status.code == pb.PROTOCOL:
         response.status.code = pb.INVALID_ARGUMENT
 
 
-def exhausted_as_ok(response):
+def exhausted_as_ok(response, blob):
     if response.status.code == pb.RESOURCE_EXHAUSTED:
         response.status.code = pb.OK
 
 
-def one_feature_too_many(response):
+def one_feature_too_many(response, blob):
     if response.HasField("make"):
         response.make.spec.obs_dim += 1
 
 
-def one_agent_too_many(response):
+def one_agent_too_many(response, blob):
     if response.HasField("make"):
         response.make.spec.num_agents += 1
 
 
-def inline_observations_nudged(response):
-    """The first byte of every observation blob that travels inside the message."""
-    body = response.WhichOneof("body")
-    if body in ("reset", "step") and getattr(response, body).obs.data:
-        data = bytearray(getattr(response, body).obs.data)
-        data[0] ^= 1
-        getattr(response, body).obs.data = bytes(data)
-
-
 class EveryOtherStepNudged:
-    """The first byte of the packed blob of every other step reply: of one of two twin pools
-    stepped in turn, as if a refused request had changed that pool."""
+    """The first byte of the blob of every other step reply on the socket: of one of two twin
+    pools stepped in turn, as if a refused request had changed that pool."""
 
     def __init__(self):
         self.steps = 0
 
-    def __call__(self, response):
-        if response.HasField("step") and response.step.packed:
+    def __call__(self, response, blob):
+        if response.HasField("step") and blob:
             self.steps += 1
             if self.steps % 2:
-                data = bytearray(response.step.packed)
-                data[0] ^= 1
-                response.step.packed = bytes(data)
+                blob[0] ^= 1
 
 
-def refusals_as_ok(response):
+def refusals_as_ok(response, blob):
     if response.status.code in (pb.INVALID_ARGUMENT, pb.NOT_FOUND):
         response.status.Clear()
 
 
-def episodes_dropped(response):
+def episodes_dropped(response, blob):
     if response.HasField("step"):
         del response.step.episodes[:]
 
 
-def policy_actions_out_of_bounds(response):
+def policy_actions_out_of_bounds(response, blob):
     """The first action of every policy reply set to 2, past the bound of 1."""
-    if response.HasField("policy"):
-        data = bytearray(response.policy.actions.data)
-        data[:4] = np.float32(2.0).tobytes()
-        response.policy.actions.data = bytes(data)
+    if response.HasField("policy") and blob:
+        blob[:4] = np.float32(2.0).tobytes()
 
 
-def fields_dropped(response):
+def fields_dropped(response, blob):
     response.status.field = ""
 
 
@@ -151,7 +141,7 @@ BROKEN = [
     ("oversized_requests_are_refused_unread", exhausted_as_ok),
     ("every_env_declares_a_consistent_spec", one_feature_too_many),
     ("batches_have_the_specs_shapes", one_agent_too_many),
-    ("same_seeds_give_the_same_bits_in_every_layout", inline_observations_nudged),
+    ("same_seeds_give_the_same_bits_on_every_transport", EveryOtherStepNudged()),
     ("refused_steps_change_nothing", refusals_as_ok),
     ("refused_steps_change_nothing", EveryOtherStepNudged()),
     ("refused_resets_change_nothing", refusals_as_ok),

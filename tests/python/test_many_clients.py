@@ -13,7 +13,7 @@ import zmq
 import atcsim
 from atcsim import LocalServer
 from atcsim._proto import pb
-from atcsim.connection import Connection
+from atcsim.connection import PROTOCOL_VERSION, Connection
 
 
 def test_32_clients_step_at_once(server_factory):
@@ -71,7 +71,7 @@ def test_more_clients_than_the_usual_open_file_limit_are_all_served(tmp_path):
         with open(f"/proc/{pid}/limits") as f:
             line = next(line for line in f if line.startswith("Max open files"))
         assert int(line.split()[3]) >= clients, line  # the soft limit, raised
-        hello = pb.Request(protocol_version=1, request_id=1, hello=pb.HelloRequest())
+        hello = pb.Request(protocol_version=PROTOCOL_VERSION, request_id=1, hello=pb.HelloRequest())
         for _ in range(clients):
             socket = context.socket(zmq.DEALER)
             socket.setsockopt(zmq.LINGER, 0)

@@ -8,7 +8,7 @@ import pytest
 
 import atcsim
 from atcsim._proto import pb
-from atcsim.connection import Connection, StepEncoder
+from atcsim.connection import Connection
 from atcsim.remote_pool import RemotePool, endpoint_is_local
 
 FIELDS = ("env_ids", "obs", "reward", "terminated", "truncated", "active", "present",
@@ -136,8 +136,6 @@ def test_default_is_shared_memory_where_the_server_is_local(server):
     env = atcsim.vector_env("SA", 2, endpoint=server.endpoint)
     assert env._pool.shared_slots is not None
     env.close()
-    with pytest.raises(ValueError, match="shared_memory needs layout='packed'"):
-        RemotePool(Connection(server.endpoint), "SA", 1, layout="inline", shared_memory=True)
 
 
 def test_a_server_without_room_serves_the_socket_unless_shared_memory_is_required(
@@ -201,11 +199,12 @@ def test_bad_reply_slots_are_refused_and_change_nothing(server):
     shared = RemotePool(conn, "SA", 2, base_seed=1, shared_memory=True)
     socket = RemotePool(conn, "SA", 2, base_seed=1, shared_memory=False)
     assert_same(shared.reset(), socket.reset())
-    actions = np.zeros((2,) + tuple(shared._step_encoder.shape[1:]), np.float32)
+    actions = np.zeros((2, shared.spec.num_agents, shared.spec.action_dim), np.float32)
     bad = [(shared, 4, "must be below the pool's 4 slots"), (shared, 2**31, "4 slots"),
            (socket, 0, "made without shared_memory_slots")]
     for pool, slot, why in bad:
-        request_id = conn.send_encoded(pool._step_encoder, actions.tobytes(), slot)
+        request_id = conn.send("step", pb.StepRequest(pool_id=pool.pool_id), reply_slot=slot,
+                               payload=actions.tobytes())
         with pytest.raises(atcsim.AtcsimError) as refused:
             conn.recv(request_id)
         assert (refused.value.code, refused.value.field) == ("INVALID_ARGUMENT", "reply_slot")
@@ -220,31 +219,18 @@ def test_bad_reply_slots_are_refused_and_change_nothing(server):
     socket.close()
 
 
-def test_step_encoder_writes_the_reply_slot_as_protobuf_does():
-    shape = (3, 4, 2)
-    encoder = StepEncoder(9, shape)
-    data = np.arange(24, dtype=np.float32).tobytes()
-    for slot in (0, 1, 63, 300):
-        request = pb.Request(protocol_version=1, request_id=77, reply_slot=slot)
-        request.step.pool_id = 9
-        request.step.actions.dtype = pb.FLOAT32
-        request.step.actions.shape.extend(shape)
-        request.step.actions.data = data
-        assert encoder.encode(77, data, slot) == request.SerializeToString()
-
-
 def test_small_batches_take_the_socket(server):
-    """A batch whose blob is under SHARED_MEMORY_MIN_BYTES comes inside the reply message even
-    in a shared-memory pool (cheaper there); a large one in a slot."""
+    """A batch whose blob is under SHARED_MEMORY_MIN_BYTES comes on the socket even in a
+    shared-memory pool (cheaper there); a large one in a slot."""
     from atcsim.remote_pool import SHARED_MEMORY_MIN_BYTES
 
     pool = RemotePool(Connection(server.endpoint), {"env": "SA", "num_aircraft": 20}, 16,
                       shared_memory=True)
-    assert pool._packed_layout(16).size >= SHARED_MEMORY_MIN_BYTES > pool._packed_layout(4).size
+    assert pool._layout(16).size >= SHARED_MEMORY_MIN_BYTES > pool._layout(4).size
     slots = pool.shared_slots
     pool.reset()
     assert slots.viewed == 1
-    actions = np.zeros((4,) + tuple(pool._step_encoder.shape[1:]), np.float32)
+    actions = np.zeros((4, pool.spec.num_agents, pool.spec.action_dim), np.float32)
     small = pool.step(actions, [0, 5, 9, 12])
     assert slots.viewed == 1 and small.obs.shape[0] == 4
     pool.close()

@@ -92,17 +92,16 @@ def test_with_state_returns_positions(server):
     env.close()
 
 
-def test_every_layout_gives_the_same_batches(server):
-    """Pools made with each tensor layout (inline is what a client that reads single-frame
-    replies gets), and a packed one with its replies in shared memory, see the same numbers."""
+def test_socket_and_shared_memory_give_the_same_batches(server):
+    """A pool whose replies come on the socket and one with its replies in shared memory see
+    the same numbers, through subsets; the arrays are read-only views of the frame or slot."""
     from atcsim.connection import Connection
     from atcsim.remote_pool import RemotePool
 
     config = {"env": "SA", "num_aircraft": 20}
     conn = Connection(server.endpoint, timeout_s=30)
-    pools = [RemotePool(conn, config, 16, base_seed=7, layout=layout, shared_memory=False)
-             for layout in ("packed", "frames", "inline")]
-    pools.append(RemotePool(conn, config, 16, base_seed=7, shared_memory=True))
+    pools = [RemotePool(conn, config, 16, base_seed=7, shared_memory=shared)
+             for shared in (False, True)]
     batches = [pool.reset() for pool in pools]
     rng = np.random.default_rng(1)
     fields = ("obs", "reward", "terminated", "truncated", "active", "present", "autoreset")
@@ -111,24 +110,17 @@ def test_every_layout_gives_the_same_batches(server):
         actions = rng.uniform(-1, 1, (16 if ids is None else 4, 20, 2)).astype(np.float32)
         batches = [pool.step(actions, ids) for pool in pools]
         for name in fields:
-            first = getattr(batches[0], name)
-            for other in batches[1:]:
-                assert np.array_equal(first, getattr(other, name)), name
-    # Read-only views of the frame, like the arrays that view the message bytes.
-    assert not batches[0].obs.flags.writeable and not batches[0].obs.flags.owndata
-    assert not batches[3].obs.flags.writeable and not batches[3].obs.flags.owndata
-    with pytest.raises(ValueError, match="layout='zipped'"):
-        RemotePool(conn, config, 1, layout="zipped")
+            assert np.array_equal(getattr(batches[0], name), getattr(batches[1], name)), name
+    for batch in batches:
+        assert not batch.obs.flags.writeable and not batch.obs.flags.owndata
     for pool in pools:
         pool.close()
     conn.close()
 
 
-def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server):
+def test_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server):
     """ZeroMQ may hand a frame over at any address: the arrays still come out aligned and
-    equal. A blob of the wrong length, in a frame or in the message, is a protocol error, not
-    garbage arrays."""
-    from atcsim._proto import pb
+    equal. A blob of the wrong length, or none, is a protocol error, not garbage arrays."""
     from atcsim.connection import Connection
     from atcsim.errors import AtcsimError
     from atcsim.remote_pool import RemotePool
@@ -141,32 +133,20 @@ def test_packed_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server
             return len(self.buffer)
 
     conn = Connection(server.endpoint, timeout_s=30)
-    # 16 envs x 20 aircraft: a blob over 32 KiB, so it travels as a frame.
     pool = RemotePool(conn, {"env": "SA", "num_aircraft": 20}, 16, base_seed=1, with_state=True,
                       shared_memory=False)
     request_id, ids = pool.reset_async(), np.arange(16)
-    body, frames = conn.recv_with_frames(request_id)
-    assert len(frames) == 1 and not body.packed
-    want = pool.decode(body, ids, frames)
-    got = pool.decode(body, ids, [ShiftedFrame(frames[0])])
+    body, blob = conn.recv_with_blob(request_id)
+    want = pool.decode(body, ids, blob)
+    got = pool.decode(body, ids, ShiftedFrame(blob))
     for name in ("obs", "reward", "state", "active"):
         assert getattr(got, name).flags.aligned and np.array_equal(getattr(got, name),
                                                                    getattr(want, name)), name
     with pytest.raises(AtcsimError, match="needs a blob of"):
-        pool.decode(body, ids, [ShiftedFrame(frames[0], cut=4)])
-    with pytest.raises(AtcsimError, match="needs a blob of"):
-        pool.decode(body, ids, [frames[0], frames[0]])
-    # Half the envs: under 32 KiB, the blob rides in the message.
-    half = pool.step(np.zeros((8, 20, 2), np.float32), list(range(8)))
-    request_id = pool.step_async(np.zeros((8, 20, 2), np.float32), list(range(8)))
-    ids = np.arange(8)
-    body, frames = conn.recv_with_frames(request_id)
-    assert not frames and body.packed
-    short = pb.Batch()
-    short.CopyFrom(body)
-    short.packed = body.packed[:-4]
-    with pytest.raises(AtcsimError, match="needs a blob of"):
-        pool.decode(short, ids, frames)
-    assert half.obs.flags.aligned and half.obs.shape == (8, 20, 36)
+        pool.decode(body, ids, ShiftedFrame(blob, cut=4))
+    with pytest.raises(AtcsimError, match="got none"):
+        pool.decode(body, ids, None)
+    with pytest.raises(AtcsimError, match="a reply of 16 envs to a request for 8"):
+        pool.decode(body, ids[:8], blob)
     pool.close()
     conn.close()

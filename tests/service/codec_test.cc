@@ -6,7 +6,7 @@ namespace atcsim {
 namespace {
 
 TEST_CASE("Wire configs resolve to registry defaults plus overrides") {
-  v1::EnvConfig in;
+  v2::EnvConfig in;
   in.set_env("PL20");
   in.set_num_aircraft(12);
   in.set_termination("global");
@@ -22,7 +22,7 @@ TEST_CASE("Wire configs resolve to registry defaults plus overrides") {
 }
 
 TEST_CASE("Bad wire configs name the field") {
-  v1::EnvConfig in;
+  v2::EnvConfig in;
   EnvConfig c;
   in.set_env("XX");
   CHECK(EnvConfigFromProto(in, &c).code() == StatusCode::kNotFound);
@@ -40,7 +40,7 @@ TEST_CASE("Bad wire configs name the field") {
 TEST_CASE("Specs carry every feature and the resolved params") {
   EnvConfig c;
   REQUIRE(MakeEnvConfig("SA", &c).ok());
-  v1::EnvSpec out;
+  v2::EnvSpec out;
   EnvSpecToProto(MakeEnvSpec(c), c, &out);
   CHECK(out.obs_dim() == 36);
   CHECK(out.obs_features_size() == 36);
@@ -50,66 +50,59 @@ TEST_CASE("Specs carry every feature and the resolved params") {
   CHECK(out.resolved_params().at("reward.priority") == -0.01);
 }
 
-TEST_CASE("Actions tensors are checked for dtype, shape and size") {
+TEST_CASE("An actions frame is checked for its size and copied out") {
   EnvConfig c;
   REQUIRE(MakeEnvConfig("SA", &c).ok());
   c.scenario.num_aircraft = 3;
   const EnvSpec spec = MakeEnvSpec(c);
-  v1::Tensor t;
-  t.set_dtype(v1::FLOAT32);
-  for (int d : {2, 3, 2}) t.add_shape(d);
   std::vector<float> v(12, 0.5f);
-  t.set_data(v.data(), 48);
   std::vector<float> out;
-  REQUIRE(DecodeActions(ActionsFromProto(t), 2, spec, &out).ok());
+  REQUIRE(DecodeActions(v.data(), 48, 2, spec, &out).ok());
   CHECK(out == v);
-  t.set_dtype(v1::FLOAT64);
-  CHECK_THAT(DecodeActions(ActionsFromProto(t), 2, spec, &out).message(),
-             Catch::Contains("actions.dtype=FLOAT64"));
-  t.set_dtype(v1::FLOAT32);
-  t.set_shape(1, 4);
-  CHECK_THAT(DecodeActions(ActionsFromProto(t), 2, spec, &out).message(),
-             Catch::Contains("actions.shape=[2,4,2]"));
-  t.set_shape(1, 3);
-  t.set_data(v.data(), 40);
-  CHECK_THAT(DecodeActions(ActionsFromProto(t), 2, spec, &out).message(),
-             Catch::Contains("actions.data.size=40"));
+  const Status short_frame = DecodeActions(v.data(), 40, 2, spec, &out);
+  CHECK(short_frame.field() == "actions");
+  CHECK_THAT(short_frame.message(),
+             Catch::Contains("actions=40 bytes: must be 2 envs x 3 agents x 2 x 4 bytes "
+                             "(float32) = 48"));
+  CHECK(DecodeActions(nullptr, 0, 0, spec, &out).ok());  // no envs, no actions
 }
 
-TEST_CASE("A packed blob fits MaxPackedBlobBytes and its frame's pieces are found together") {
+TEST_CASE("A blob's arrays follow one another at 16-byte boundaries, the gaps zeroed") {
   EnvConfig c;
   REQUIRE(MakeEnvConfig("SA", &c).ok());
-  c.scenario.num_aircraft = 20;
+  c.scenario.num_aircraft = 3;  // 3 agents: flag arrays of 3 bytes per env, odd lengths
   const EnvSpec spec = MakeEnvSpec(c);
   for (const bool with_state : {false, true}) {
-    for (const size_t envs : {size_t{1}, size_t{3}, size_t{64}}) {
-      BatchResult r;
-      const size_t slots = envs * spec.num_agents;
-      r.env_ids.assign(envs, 0);
-      r.obs.Resize(slots * spec.obs_dim);
-      for (std::vector<uint8_t>* v : {&r.terminated, &r.truncated, &r.active, &r.present}) {
-        v->assign(slots, 0);
-      }
-      r.reward.assign(slots, 0.0f);
-      r.autoreset.assign(envs, 0);
-      if (with_state) r.state.assign(slots * 4, 0.0);
-      v1::Batch b;
-      std::vector<TensorFrame> frames;
-      BatchToProto(r, spec, &b, TensorLayout::kPacked, &frames);
-      // Under 32 KiB the blob is the message's; over it, pieces of frame 1.
-      const size_t blob =
-          frames.empty() ? b.packed().size() : frames.back().offset + frames.back().size;
-      INFO("envs " << envs << ", state " << with_state);
-      CHECK(blob <= MaxPackedBlobBytes(spec, envs, with_state));
-      CHECK(blob + 8 * kPackedAlignment >= MaxPackedBlobBytes(spec, envs, with_state));
-      if (!frames.empty()) CHECK(LastPieceOfFrame(frames, 0) == frames.size() - 1);
+    INFO("state " << with_state);
+    const BlobLayout l = MakeBlobLayout(spec, 5, with_state);
+    const size_t slots = 5 * 3;
+    CHECK(l.offset[BlobLayout::kObs] == 0);
+    CHECK(l.size[BlobLayout::kObs] == slots * 36 * 4);
+    CHECK(l.offset[BlobLayout::kReward] == slots * 36 * 4);  // 2160: a multiple of 16
+    CHECK(l.offset[BlobLayout::kTerminated] == 2160 + 64);   // 60 bytes of reward, padded
+    CHECK(l.offset[BlobLayout::kTruncated] == 2224 + 16);    // 15 flag bytes, padded
+    CHECK(l.offset[BlobLayout::kAutoreset] == 2272 + 16);
+    CHECK(l.size[BlobLayout::kAutoreset] == 5);
+    if (with_state) {
+      CHECK(l.offset[BlobLayout::kState] == 2288 + 16);
+      CHECK(l.bytes == 2304 + slots * 32);
+    } else {
+      CHECK(l.size[BlobLayout::kState] == 0);
+      CHECK(l.bytes == 2288 + 5);  // ends where autoreset does
     }
+    std::vector<char> blob(l.bytes + 16, '\x7f');
+    char* base = blob.data();
+    const BatchView v = ViewBlob(l, base);
+    CHECK(reinterpret_cast<char*>(v.reward) == base + l.offset[BlobLayout::kReward]);
+    CHECK(reinterpret_cast<char*>(v.autoreset) == base + l.offset[BlobLayout::kAutoreset]);
+    CHECK((v.state != nullptr) == with_state);
+    for (int k = 1; k < BlobLayout::kNumArrays; ++k) {
+      const size_t end = l.offset[k - 1] + l.size[k - 1];
+      for (size_t at = end; at < l.offset[k]; ++at) CHECK(blob[at] == 0);
+    }
+    CHECK(blob[l.offset[BlobLayout::kObs]] == '\x7f');  // the arrays are the pool's to write
+    CHECK(blob[l.bytes] == '\x7f');                     // nothing past the end
   }
-  const std::vector<TensorFrame> two = {
-      {nullptr, 8, 1, 0}, {nullptr, 8, 1, 16}, {nullptr, 4, 2, 0}};
-  CHECK(LastPieceOfFrame(two, 0) == 1);
-  CHECK(LastPieceOfFrame(two, 1) == 1);
-  CHECK(LastPieceOfFrame(two, 2) == 2);
 }
 
 }  // namespace

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "atcsim/v1/atcsim.pb.h"
+#include "atcsim/v2/atcsim.pb.h"
 
 namespace atcsim {
 namespace {
@@ -118,7 +118,7 @@ TEST_CASE("protobuf's own log lines go through the server's log and its budget")
   // A HelloRequest whose client_name (field 1) is not UTF-8: protobuf logs one error per parse.
   const std::string bad = std::string("\x0a\x02\xff\xfe", 4);
   for (int k = 0; k < 20; ++k) {
-    v1::HelloRequest hello;
+    v2::HelloRequest hello;
     CHECK_FALSE(hello.ParseFromString(bad));
   }
   ServerLog().SetSink(nullptr);

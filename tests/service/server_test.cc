@@ -30,29 +30,31 @@ struct RunningServer {
   }
 };
 
-// Sends one request frame on a DEALER and waits for the reply.
-v1::Response RoundTrip(zmq::socket_t& dealer, const std::string& payload) {
-  dealer.send(zmq::buffer(payload), zmq::send_flags::none);
-  zmq::message_t reply;
-  REQUIRE(dealer.recv(reply).has_value());
-  v1::Response response;
-  REQUIRE(response.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
-  return response;
-}
-
-// Makes a pool with `make`, resets it and returns every frame of the reset's reply.
-std::vector<zmq::message_t> MakeAndReset(zmq::socket_t& dealer, const v1::Request& make) {
-  v1::Response made = RoundTrip(dealer, make.SerializeAsString());
-  REQUIRE(made.status().code() == v1::OK);
-  v1::Request reset = NewRequest(4);
-  reset.mutable_reset()->set_pool_id(made.make().pool_id());
-  dealer.send(zmq::buffer(reset.SerializeAsString()), zmq::send_flags::none);
+// Sends one request (and `payload` as its second frame, if given) on a DEALER and returns every
+// frame of the reply.
+std::vector<zmq::message_t> Exchange(zmq::socket_t& dealer, const std::string& header,
+                                     const std::string* payload = nullptr) {
+  dealer.send(zmq::buffer(header), payload ? zmq::send_flags::sndmore : zmq::send_flags::none);
+  if (payload) dealer.send(zmq::buffer(*payload), zmq::send_flags::none);
   std::vector<zmq::message_t> parts;
   do {
     parts.emplace_back();
     REQUIRE(dealer.recv(parts.back()).has_value());
   } while (parts.back().more());
   return parts;
+}
+
+v2::Response Parse(const zmq::message_t& frame) {
+  v2::Response response;
+  REQUIRE(response.ParseFromArray(frame.data(), static_cast<int>(frame.size())));
+  return response;
+}
+
+// Sends one one-frame request and returns the reply, which must be one frame.
+v2::Response RoundTrip(zmq::socket_t& dealer, const std::string& header) {
+  const std::vector<zmq::message_t> parts = Exchange(dealer, header);
+  REQUIRE(parts.size() == 1);
+  return Parse(parts[0]);
 }
 
 TEST_CASE("The server answers over a real socket and survives bad input") {
@@ -65,94 +67,77 @@ TEST_CASE("The server answers over a real socket and survives bad input") {
   dealer.connect(rs.endpoint);
 
   SECTION("hello") {
-    v1::Request r = NewRequest(3);
+    v2::Request r = NewRequest(3);
     r.mutable_hello();
-    v1::Response resp = RoundTrip(dealer, r.SerializeAsString());
+    v2::Response resp = RoundTrip(dealer, r.SerializeAsString());
     CHECK(resp.request_id() == 3);
     CHECK(resp.hello().protocol_version() == kProtocolVersion);
   }
   SECTION("garbage, then a good request") {
-    CHECK(RoundTrip(dealer, "\x08\xff\xff\xff garbage").status().code() == v1::PROTOCOL);
-    CHECK(RoundTrip(dealer, MakeRequest("SA", 5, 1).SerializeAsString()).status().code() == v1::OK);
+    CHECK(RoundTrip(dealer, "\x08\xff\xff\xff garbage").status().code() == v2::PROTOCOL);
+    CHECK(RoundTrip(dealer, MakeRequest("SA", 5, 1).SerializeAsString()).status().code() == v2::OK);
   }
-  SECTION("two frames in one message") {
+  SECTION("three frames in one message") {
     dealer.send(zmq::str_buffer("a"), zmq::send_flags::sndmore);
-    dealer.send(zmq::str_buffer("b"), zmq::send_flags::none);
+    dealer.send(zmq::str_buffer("b"), zmq::send_flags::sndmore);
+    dealer.send(zmq::str_buffer("c"), zmq::send_flags::none);
     zmq::message_t reply;
     REQUIRE(dealer.recv(reply).has_value());
-    v1::Response resp;
-    REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
-    CHECK(resp.status().code() == v1::PROTOCOL);
+    CHECK_FALSE(reply.more());
+    const v2::Response resp = Parse(reply);
+    CHECK(resp.status().code() == v2::PROTOCOL);
+    CHECK_THAT(resp.status().message(), Catch::Contains("one or two frames, got 3"));
   }
-  SECTION("a tensor_frames pool's batch arrives as a multipart message") {
-    v1::Request make = MakeRequest("SA", 20, 16);
-    make.mutable_make()->set_tensor_frames(true);
-    const std::vector<zmq::message_t> parts = MakeAndReset(dealer, make);
+  SECTION("a batch arrives as the header and one frame holding the blob, the gaps zero") {
+    const v2::Response made = RoundTrip(dealer, MakeRequest("SA", 5, 3).SerializeAsString());
+    REQUIRE(made.status().code() == v2::OK);
+    v2::Request reset = NewRequest(4);
+    reset.mutable_reset()->set_pool_id(made.make().pool_id());
+    std::vector<zmq::message_t> parts = Exchange(dealer, reset.SerializeAsString());
     REQUIRE(parts.size() == 2);
-    v1::Response resp;
-    REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
-    CHECK(resp.status().code() == v1::OK);
-    CHECK(resp.reset().obs().frame() == 1);
-    CHECK(parts[1].size() == size_t{16} * 20 * 36 * sizeof(float));
-  }
-  SECTION("a packed_tensors pool's big batch arrives as one message and one zero-padded frame") {
-    v1::Request make = MakeRequest("SA", 20, 16);
-    make.mutable_make()->set_packed_tensors(true);
-    const std::vector<zmq::message_t> parts = MakeAndReset(dealer, make);
-    REQUIRE(parts.size() == 2);
-    v1::Response resp;
-    REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
-    REQUIRE(resp.status().code() == v1::OK);
-    const v1::Batch& b = resp.reset();
-    CHECK(b.packed().empty());
-    // obs 16x20x36 floats at 0, reward 16x20 floats at 46080, four 16x20 flag tensors at 47360,
-    // 47680, 48000, 48320, autoreset 16 bytes at 48640: 48656 bytes in all.
-    CHECK(b.obs().frame() == 1);
-    CHECK(b.obs().offset() == 0);
-    CHECK(b.reward().offset() == 46080);
-    CHECK(b.terminated().offset() == 47360);
-    CHECK(b.present().offset() == 48320);
-    CHECK(b.autoreset().offset() == 48640);
-    CHECK(parts[1].size() == 48656);
-  }
-  SECTION("a packed_tensors pool's small batch arrives as one message holding the blob") {
-    v1::Request make = MakeRequest("SA", 5, 3);
-    make.mutable_make()->set_packed_tensors(true);
-    const std::vector<zmq::message_t> parts = MakeAndReset(dealer, make);
-    REQUIRE(parts.size() == 1);  // no blob after the message
-    v1::Response resp;
-    REQUIRE(resp.ParseFromArray(parts[0].data(), static_cast<int>(parts[0].size())));
-    REQUIRE(resp.status().code() == v1::OK);
-    const v1::Batch& b = resp.reset();
+    REQUIRE(Parse(parts[0]).status().code() == v2::OK);
+    CHECK(Parse(parts[0]).reset().num_envs() == 3);
     // obs 3x5x36 floats at 0, reward 3x5 floats at 2160 (to 2220), flags from 2224, autoreset 3
     // bytes at 2288: 2291 bytes.
-    CHECK(b.obs().frame() == 0);
-    CHECK(b.reward().offset() == 2160);
-    CHECK(b.terminated().offset() == 2224);
-    CHECK(b.autoreset().offset() == 2288);
-    REQUIRE(b.packed().size() == 2291);
-    for (size_t k = 2220; k < 2224; ++k) CHECK(b.packed()[k] == 0);  // the gap after reward
+    REQUIRE(parts[1].size() == 2291);
+    const char* blob = static_cast<const char*>(parts[1].data());
+    for (size_t k = 2220; k < 2224; ++k) CHECK(blob[k] == 0);  // the gap after reward
+    v2::Request step = NewRequest(5);
+    step.mutable_step()->set_pool_id(made.make().pool_id());
+    step.mutable_step()->add_env_ids(1);
+    const std::string actions(5 * 2 * sizeof(float), '\0');
+    parts = Exchange(dealer, step.SerializeAsString(), &actions);
+    REQUIRE(parts.size() == 2);
+    CHECK(Parse(parts[0]).request_id() == 5);
+    CHECK(Parse(parts[0]).step().num_envs() == 1);
+    // obs 720 bytes at 0, reward 20 at 720, four flag arrays of 5 at 752, 768, 784, 800,
+    // autoreset 1 at 816.
+    CHECK(parts[1].size() == 817);
+    // A step without its actions frame is one frame back, an error.
+    parts = Exchange(dealer, step.SerializeAsString());
+    REQUIRE(parts.size() == 1);
+    CHECK(Parse(parts[0]).status().field() == "actions");
   }
   SECTION("stats count the time spent sending replies") {
-    v1::Request stats = NewRequest(8);
+    v2::Request stats = NewRequest(8);
     stats.mutable_stats();
-    const v1::StatsResponse before = RoundTrip(dealer, stats.SerializeAsString()).stats();
+    const v2::StatsResponse before = RoundTrip(dealer, stats.SerializeAsString()).stats();
     CHECK(before.send_s() == 0);  // the first reply is still being sent when stats are read
-    const v1::StatsResponse after = RoundTrip(dealer, stats.SerializeAsString()).stats();
+    const v2::StatsResponse after = RoundTrip(dealer, stats.SerializeAsString()).stats();
     CHECK(after.send_s() > 0);
     CHECK(after.handle_s() > 0);
     CHECK(after.send_s() + after.handle_s() <= after.uptime_s());
   }
   SECTION("pipelined requests come back with their ids") {
     for (uint64_t id = 10; id < 20; ++id) {
-      v1::Request r = NewRequest(id);
+      v2::Request r = NewRequest(id);
       r.mutable_stats();
       dealer.send(zmq::buffer(r.SerializeAsString()), zmq::send_flags::none);
     }
     for (uint64_t id = 10; id < 20; ++id) {
       zmq::message_t reply;
       REQUIRE(dealer.recv(reply).has_value());
-      v1::Response resp;
+      v2::Response resp;
       REQUIRE(resp.ParseFromArray(reply.data(), static_cast<int>(reply.size())));
       CHECK(resp.request_id() == id);
     }
