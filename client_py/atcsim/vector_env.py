@@ -24,9 +24,10 @@ class AtcsimVectorEnv:
     step half its envs while it computes on the other half.
 
     ``shared_memory``: with a server on this machine (the private one, or a local endpoint),
-    replies are written into shared memory that this process maps and copies them out of,
+    large replies are written into shared memory that this process maps and views them in,
     instead of travelling through the socket; None (the default) uses it where it works, True
-    requires it, False keeps to the socket (``RemotePool``). Either way the arrays are the same.
+    requires it, False keeps to the socket (``RemotePool``). Either way the arrays are the same,
+    read-only views of the reply.
     """
 
     def __init__(self, config: ConfigLike, num_envs: int, endpoint: Optional[str] = None,
