@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cloning steps of the actor on the demonstrations")
     p.add_argument("--critic-warmup-updates", type=int, default=d.critic_warmup_updates,
                    help="updates of the critics alone after cloning")
+    p.add_argument("--actor-delay-episodes", type=int, default=d.actor_delay_episodes,
+                   help="episodes after the demonstrations in which only the critics learn, "
+                        "from the cloned actor's own transitions")
     for name in ("lr", "gamma", "tau", "init_alpha", "target_entropy_scale", "bc_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(s, name))
     p.add_argument("--q-normalised-bc", action="store_true",
@@ -84,7 +87,8 @@ def config_from_args(a) -> TrainConfig:
                        torch_threads=a.torch_threads, demo_policy=a.demo_policy,
                        demo_episodes=a.demo_episodes, demo_labels=a.demo_labels,
                        bc_updates=a.bc_updates,
-                       critic_warmup_updates=a.critic_warmup_updates, sac=sac)
+                       critic_warmup_updates=a.critic_warmup_updates,
+                       actor_delay_episodes=a.actor_delay_episodes, sac=sac)
 
 
 def main(argv=None) -> int:

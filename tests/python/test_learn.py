@@ -304,6 +304,29 @@ def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, 
                 progress=False).run()
 
 
+def test_the_actor_waits_for_its_delay_after_the_demonstrations(server, tmp_path, monkeypatch):
+    """With actor_delay_episodes the updates of the episodes after the demonstrations train the
+    critics alone, then the actor too."""
+    flags = []
+    update = SAC.update
+
+    def recording(self, *batch, learn_actor=True, **kwargs):
+        flags.append(learn_actor)
+        return update(self, *batch, learn_actor=learn_actor, **kwargs)
+
+    monkeypatch.setattr(SAC, "update", recording)
+    config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=6,
+                         validate_every=100, normalizer_episodes=1, params={"max_time_s": 100},
+                         demo_policy="mvp", demo_episodes=2, actor_delay_episodes=3,
+                         sac=SACConfig(hidden=16, layers=1, batch_size=16, update_every=4))
+    Trainer(config, str(tmp_path / "run"), endpoint=server.endpoint, progress=False).run()
+    assert flags and not flags[0] and flags[-1]
+    assert flags == sorted(flags)  # critics alone first, then never again
+    with pytest.raises(ValueError, match="actor_delay_episodes must be >= 0"):
+        Trainer(TrainConfig(actor_delay_episodes=-1), str(tmp_path / "x"),
+                endpoint=server.endpoint)
+
+
 def test_with_demo_labels_the_learner_s_transitions_carry_the_demonstrator_s_actions(
         server, tmp_path):
     config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=4,
