@@ -323,10 +323,9 @@ class RemotePool:
         The actions go as they are, float32 in C order; the server checks their size and
         values."""
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
-        if a.dtype != _F32:
-            a = a.astype(_F32)
-        if not a.flags.c_contiguous:
-            a = np.ascontiguousarray(a)
+        # A copy: a large frame goes without one more, and the caller may change its array
+        # before ZeroMQ's I/O thread has sent it. tobytes() writes C order whatever the strides.
+        payload = (a if a.dtype == _F32 else a.astype(_F32)).tobytes()
         request, ids = (self._whole_step, self._all_ids) if env_ids is None else (
             self._step_request_for(env_ids))
         slot = self._take_slot(len(ids))
@@ -335,7 +334,7 @@ class RemotePool:
         else:
             request.reply_slot = slot
         try:
-            return self._sent(self.connection.send_request(request, a.data), ids, slot)
+            return self._sent(self.connection.send_request(request, payload), ids, slot)
         except BaseException:
             self._give_back(slot)
             raise

@@ -153,3 +153,27 @@ def test_local_server_cpus_pin_every_server_thread():
             assert cpus == str(cpu), allowed
     finally:
         server.stop()
+
+
+def test_the_actions_frame_is_a_copy_the_caller_cannot_change(server, monkeypatch):
+    """Actions of 64 KiB or more go to ZeroMQ without a copy of their own, and ZeroMQ's I/O
+    thread reads them later: what the pool hands over must be its own bytes, not a view of the
+    caller's array, which the caller may overwrite at once."""
+    env = atcsim.vector_env({"env": "SA", "num_aircraft": 5}, 2000, endpoint=server.endpoint,
+                            seed=3, shared_memory=False)
+    env.reset()
+    sent = []
+    send_request = env._connection.send_request
+
+    def capture(request, payload=None):
+        sent.append(payload)
+        return send_request(request, payload)
+
+    monkeypatch.setattr(env._connection, "send_request", capture)
+    actions = np.random.default_rng(1).uniform(-1, 1, env.action_space.shape).astype(np.float32)
+    assert actions.nbytes >= 1 << 16
+    handle = env.step_async(actions)
+    assert isinstance(sent[-1], bytes) and sent[-1] == actions.tobytes()
+    actions[:] = np.nan
+    env.step_wait(handle)  # stepped with the values as they were
+    env.close()
