@@ -16,7 +16,7 @@ from atcsim.remote_pool import Batch, RemotePool
 from atcsim.spec import EnvSpec
 from atcsim.vector_env import AtcsimVectorEnv
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def parallel_env(config, endpoint=None, **kwargs) -> AtcsimParallelEnv:

@@ -1,0 +1,1 @@
+"""The paper's learner: multi-agent SAC (one policy shared by all aircraft) over the client API."""
