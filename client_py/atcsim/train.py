@@ -56,14 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cloning steps of the actor on the demonstrations")
     p.add_argument("--critic-warmup-updates", type=int, default=d.critic_warmup_updates,
                    help="updates of the critics alone after cloning")
-    p.add_argument("--actor-delay-episodes", type=int, default=d.actor_delay_episodes,
-                   help="episodes after the demonstrations in which only the critics learn, "
-                        "from the cloned actor's own transitions")
     for name in ("lr", "gamma", "tau", "init_alpha", "target_entropy_scale", "bc_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(s, name))
-    p.add_argument("--q-normalised-bc", action="store_true",
-                   help="divide the actor's SAC term by the batch's mean |Q| (TD3+BC), so that "
-                        "--bc-weight is relative to it")
     p.add_argument("--endpoint", default=None, help="server; default: a private one")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
@@ -76,7 +70,7 @@ def config_from_args(a) -> TrainConfig:
                     batch_size=a.batch_size, buffer_size=a.buffer_size,
                     random_steps=a.random_steps, update_every=a.update_every,
                     init_alpha=a.init_alpha, target_entropy_scale=a.target_entropy_scale,
-                    bc_weight=a.bc_weight, q_normalised_bc=a.q_normalised_bc)
+                    bc_weight=a.bc_weight)
     return TrainConfig(env=a.env, num_aircraft=a.aircraft, num_neighbours=a.neighbours,
                        termination=a.termination, params=parse_params(a.param),
                        episodes=a.episodes, max_minutes=a.max_minutes, num_envs=a.num_envs,
@@ -87,8 +81,7 @@ def config_from_args(a) -> TrainConfig:
                        torch_threads=a.torch_threads, demo_policy=a.demo_policy,
                        demo_episodes=a.demo_episodes, demo_labels=a.demo_labels,
                        bc_updates=a.bc_updates,
-                       critic_warmup_updates=a.critic_warmup_updates,
-                       actor_delay_episodes=a.actor_delay_episodes, sac=sac)
+                       critic_warmup_updates=a.critic_warmup_updates, sac=sac)
 
 
 def main(argv=None) -> int:

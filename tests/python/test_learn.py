@@ -252,26 +252,6 @@ def test_behaviour_cloning_pulls_the_actor_to_the_demonstrated_actions():
     assert np.abs(cloned.act(obs, deterministic=True) - demo_act).mean() < 0.05
 
 
-def test_a_q_normalised_actor_term_keeps_cloning_strong_whatever_the_returns_scale():
-    """With q_normalised_bc the actor's SAC term is divided by the batch's mean |Q|: rewards a
-    thousand times larger, which swamp a fixed cloning weight, leave the clone where it was."""
-    rng = np.random.default_rng(0)
-    obs = rng.normal(size=(256, 6)).astype(np.float32)
-    demo_act = np.tile(np.array([[0.6, -0.4]], np.float32), (256, 1))
-    rew = rng.uniform(-1, 1, 256).astype(np.float32)
-
-    def distance_after(scale, normalised):
-        sac = SAC(6, 2, SACConfig(hidden=64, layers=2, bc_weight=1.0,
-                                  q_normalised_bc=normalised), seed=1)
-        batch = (obs, demo_act, scale * rew, obs, np.zeros(256, np.float32))
-        for _ in range(300):
-            sac.update(*batch, demo=np.ones(256, np.float32))
-        return np.abs(sac.act(obs, deterministic=True) - demo_act).mean()
-
-    assert distance_after(1000.0, False) > 2 * distance_after(1000.0, True)
-    assert distance_after(1000.0, True) < 0.1
-
-
 def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, tmp_path):
     params = {"max_time_s": 100}
     config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=3,
@@ -302,29 +282,6 @@ def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, 
                             normalizer_episodes=1, params=params, demo_policy="nope",
                             demo_episodes=1), str(tmp_path / "y"), endpoint=server.endpoint,
                 progress=False).run()
-
-
-def test_the_actor_waits_for_its_delay_after_the_demonstrations(server, tmp_path, monkeypatch):
-    """With actor_delay_episodes the updates of the episodes after the demonstrations train the
-    critics alone, then the actor too."""
-    flags = []
-    update = SAC.update
-
-    def recording(self, *batch, learn_actor=True, **kwargs):
-        flags.append(learn_actor)
-        return update(self, *batch, learn_actor=learn_actor, **kwargs)
-
-    monkeypatch.setattr(SAC, "update", recording)
-    config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=6,
-                         validate_every=100, normalizer_episodes=1, params={"max_time_s": 100},
-                         demo_policy="mvp", demo_episodes=2, actor_delay_episodes=3,
-                         sac=SACConfig(hidden=16, layers=1, batch_size=16, update_every=4))
-    Trainer(config, str(tmp_path / "run"), endpoint=server.endpoint, progress=False).run()
-    assert flags and not flags[0] and flags[-1]
-    assert flags == sorted(flags)  # critics alone first, then never again
-    with pytest.raises(ValueError, match="actor_delay_episodes must be >= 0"):
-        Trainer(TrainConfig(actor_delay_episodes=-1), str(tmp_path / "x"),
-                endpoint=server.endpoint)
 
 
 def test_with_demo_labels_the_learner_s_transitions_carry_the_demonstrator_s_actions(

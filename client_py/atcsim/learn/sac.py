@@ -28,9 +28,6 @@ class SACConfig:
     # Behaviour cloning on labelled transitions: this weight times the mean squared distance
     # between the actor's deterministic action and the demonstrator's, over the batch.
     bc_weight: float = 0.0
-    # Divide the actor's SAC objective by the batch's mean |Q| (TD3+BC, Fujimoto & Gu 2021), so
-    # that bc_weight weighs cloning against a Q term of unit scale whatever the returns' scale.
-    q_normalised_bc: bool = False
 
 
 def mlp(inputs: int, outputs: int, hidden: int, layers: int) -> nn.Sequential:
@@ -174,8 +171,6 @@ class SAC:
         new_act, logp = self.actor.sample(mean, log_std)
         q = self.critic(torch.cat([obs, new_act], -1), detach_params=True).amin(0)
         actor_loss = (alpha * logp - q).mean()
-        if c.q_normalised_bc:
-            actor_loss = actor_loss / q.abs().mean().detach().clamp_min(1e-6)
         if c.bc_weight > 0 and demo is not None:
             demo = torch.as_tensor(demo)
             target = act if label is None else torch.as_tensor(label)

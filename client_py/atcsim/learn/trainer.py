@@ -56,10 +56,6 @@ class TrainConfig:
     demo_labels: bool = False
     bc_updates: int = 0
     critic_warmup_updates: int = 0
-    # After the demonstrations (and the cloning), the actor and the temperature stay for this
-    # many episodes while the critics learn from the cloned policy's own transitions: an online
-    # warm-up, so the actor's first gradients come from a critic that has seen its actions.
-    actor_delay_episodes: int = 0
     sac: SACConfig = field(default_factory=SACConfig)
 
     def env_config(self) -> Dict[str, Any]:
@@ -160,8 +156,7 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, out_dir: str, endpoint: Optional[str] = None,
                  resume: bool = False, progress: bool = True):
-        for name in ("demo_episodes", "bc_updates", "critic_warmup_updates",
-                     "actor_delay_episodes"):
+        for name in ("demo_episodes", "bc_updates", "critic_warmup_updates"):
             if getattr(config, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
         for name in ("demo_episodes", "demo_labels"):
@@ -272,7 +267,6 @@ class Trainer:
                        unit="ep", dynamic_ncols=True, mininterval=2.0)
         recent: List[Dict] = []
         stop = False
-        actor_from = c.demo_episodes + c.actor_delay_episodes  # episodes before the actor learns
         try:
             while state["episodes"] < c.episodes and not stop:
                 t0 = time.perf_counter()
@@ -309,8 +303,7 @@ class Trainer:
                 learned = state["env_steps"] - (state["learning_from_step"] or 0)
                 while (not demonstrating and timing["updates"] < learned // c.sac.update_every
                        and len(buffer) >= c.sac.batch_size):
-                    sac.update(*buffer.sample(c.sac.batch_size, rng),
-                               learn_actor=state["episodes"] >= actor_from)
+                    sac.update(*buffer.sample(c.sac.batch_size, rng))
                     timing["updates"] += 1
                 timing["update"] += time.perf_counter() - t3
                 obs, active = next_obs.copy(), info["present"].copy()
