@@ -43,7 +43,7 @@ def test_cold_kb_adds_the_cold_step_and_its_ratio_to_the_warm_one():
         ratio = float(re.fullmatch(r"\(([\d.]+)x\)", row[4]).group(1))
         # The microseconds are printed to one decimal, the ratio of the unrounded ones to two:
         # it must lie where unrounded times that print as these can put it. A fixed share of the
-        # ratio does not: a 1.5 us step (the EPYC VM's single env) rounds by over 3% each way.
+        # ratio does not: a single env's step, a microsecond or two, rounds by over 3% each way.
         assert warm > 0.05
         low, high = (cold - 0.05) / (warm + 0.05), (cold + 0.05) / (warm - 0.05)
         assert low - 0.005 <= ratio <= high + 0.005, (warm, cold, ratio)
