@@ -25,6 +25,7 @@ TARGETS = [
     "core_det_math_test", "core_rng_test", "core_scenario_test", "core_simulator_test",
     "core_status_test", "env_priority_filter_test", "env_env_config_test",
     "env_observation_test", "env_reward_test", "env_env_test", "env_mvp_test",
+    "env_floor_test", "env_geometric_test",
     "pool_thread_pool_test", "pool_pool_test", "atcsim-digest",
 ]
 

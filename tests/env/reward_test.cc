@@ -127,6 +127,28 @@ TEST_CASE("RE reward with drift: each aircraft's term falls with its drift") {
   CHECK(env->last_reward_terms().badea == Approx(want).margin(1e-9));
 }
 
+TEST_CASE("RE with the individual reward: each agent's own term falls with its own drift") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("RE", &c).ok());
+  c.scenario.num_aircraft = 2;
+  c.num_neighbours = 1;
+  c.reward.individual = 1;
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(ParallelIntruders(), b.view()).ok());
+  const float turns[] = {1.0f, -0.5f};  // 22.5 and -11.25 degrees off the exit bearing
+  REQUIRE(env->Step(turns, b.view()).ok());
+  for (int i = 0; i < 2; ++i) {
+    INFO("agent " << i);
+    const double drift_rad = std::fabs(env->sim().DriftDeg(i)) * M_PI / 180.0;
+    CHECK(drift_rad > 0.1);
+    // RE's other terms are zero: the agent's reward is its Badea term alone.
+    const double want = -10.0 * (env->sim().in_intrusion(i) ? 1 : 0) + 0.2 * (0.5 - drift_rad);
+    CHECK(b.reward[i] == Approx(want).margin(1e-6));
+  }
+}
+
 TEST_CASE("ComputeReward evaluates each coefficient independently") {
   Scenario s = ParallelIntruders();
   Simulator sim(SimConfig{});
