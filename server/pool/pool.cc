@@ -67,7 +67,6 @@ Status Pool::ResolveIds(const std::vector<uint32_t>& env_ids, std::vector<uint32
 }
 
 Status Pool::CheckEnvIds(const std::vector<uint32_t>& env_ids) const {
-  if (env_ids.empty()) return Status::Ok();
   std::vector<uint32_t> ids;
   return ResolveIds(env_ids, &ids);
 }

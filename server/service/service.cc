@@ -335,6 +335,7 @@ Status Service::HandleReset(const std::string& client, const v2::ResetRequest& r
   }
   const std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
   ATCSIM_RETURN_IF_ERROR(CheckReplySlot(reply_slot, *entry));
+  // Nothing else bounds a reset's id list: checked before a blob is sized for it.
   ATCSIM_RETURN_IF_ERROR(entry->pool->CheckEnvIds(ids));
   const size_t envs = entry->pool->BatchSize(ids);
   const BatchView view = BlobFor(*entry, reply_slot, envs);
@@ -351,8 +352,9 @@ Status Service::HandleStep(const std::string& client, const v2::StepRequest& req
   entry->last_used_s = now_s;
   ATCSIM_RETURN_IF_ERROR(CheckReplySlot(reply_slot, *entry));
   const std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
-  ATCSIM_RETURN_IF_ERROR(entry->pool->CheckEnvIds(ids));
   const size_t envs = entry->pool->BatchSize(ids);
+  // The actions frame, bounded by the request size, must match the ids' count, which so bounds
+  // the blob; the pool checks the ids themselves before it writes anything.
   std::vector<float>& decoded = actions_;  // reused: no allocation per step
   ATCSIM_RETURN_IF_ERROR(
       DecodeActions(actions.data, actions.size, envs, entry->pool->spec(), &decoded));
