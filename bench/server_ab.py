@@ -12,9 +12,9 @@ the hypervisor gave to other guests in each round (client_bench.StealClock).
 
 A build may speak another protocol version than this tree's client: --baseline-client and
 --candidate-client name the client_py directory that drives each (default: this tree's). Each
-build's cells run in a worker process of its own that imports that client and uses only the API
-every version has (vector_env, reset, step, step_async, step_wait), so the comparison measures
-the server and the client of each build together.
+build's cells run in a worker process of its own that imports that client and runs
+client_bench.py's cells, which use only what every version of the client has, so the comparison
+measures the server and the client of each build together.
 
 --round-trip times single-env SA steps (M = 20, N = 4) instead, one at a time, against a
 --threads 1 server of each build and a raw ZeroMQ echo of the candidate's reply size, in
@@ -36,72 +36,38 @@ import os
 import pathlib
 import subprocess
 import sys
-import time
 
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve()
 CLIENT = HERE.parents[1] / "client_py"
-SA = {"env": "SA", "num_aircraft": 20, "num_neighbours": 4}
 
 
 # ---- the worker: one build's client, commands on stdin, answers on stdout (JSON lines) ----
 
-def worker_throughput(atcsim, endpoint, envs, seconds, shared_memory):
-    """Agent-steps per second with two requests of ``envs`` envs in flight (client_bench's
-    pipelined throughput, through the public API only)."""
-    env = atcsim.vector_env(SA, 2 * envs, endpoint=endpoint, seed=2, shared_memory=shared_memory)
-    env.reset()
-    actions = np.random.default_rng(1).uniform(
-        -1, 1, (8,) + env.action_space.shape).astype(np.float32)
-    first, second = list(range(envs)), list(range(envs, 2 * envs))
-    agent_steps, k = 0, 0
-    t0 = time.perf_counter()
-    pending = env.step_async(actions[0][:envs], first)
-    while time.perf_counter() - t0 < seconds:
-        other = env.step_async(actions[k % 8][envs:], second)
-        agent_steps += int(env.step_wait(pending)[4]["active"].sum())
-        pending = env.step_async(actions[k % 8][:envs], first)
-        agent_steps += int(env.step_wait(other)[4]["active"].sum())
-        k += 1
-    env.step_wait(pending)
-    elapsed = time.perf_counter() - t0
-    env.close()
-    return agent_steps / elapsed
-
-
 def worker_main():
-    import atcsim  # the client of PYTHONPATH: this build's
+    # client_bench imports atcsim, and so this build's client (PYTHONPATH); its cells use only
+    # what every version of the client has.
+    from client_bench import StepRoundTrip, throughput
 
-    round_trips = {}  # endpoint -> (env, actions, steps so far)
+    round_trips = {}  # endpoint -> its StepRoundTrip
     for line in sys.stdin:
         command = json.loads(line)
         op = command["op"]
         if op == "throughput":
-            answer = worker_throughput(atcsim, command["endpoint"], command["envs"],
-                                       command["seconds"], command["shared_memory"])
+            answer = throughput(command["endpoint"], command["envs"], command["seconds"], True,
+                                shared_memory=command["shared_memory"])[0]
         elif op == "round_trips":
             endpoint = command["endpoint"]
             if endpoint not in round_trips:
-                env = atcsim.vector_env(SA, 1, endpoint=endpoint, seed=1, shared_memory=False)
-                env.reset()
-                actions = np.random.default_rng(0).uniform(
-                    -1, 1, (64,) + env.action_space.shape).astype(np.float32)
-                round_trips[endpoint] = [env, actions, 0]
-            entry = round_trips[endpoint]
-            env, actions = entry[0], entry[1]
-            samples = []
-            for _ in range(command["count"]):
-                t0 = time.perf_counter_ns()
-                env.step(actions[entry[2] % 64])
-                samples.append(time.perf_counter_ns() - t0)
-                entry[2] += 1
-            answer = samples
+                round_trips[endpoint] = StepRoundTrip(endpoint)
+            answer = []
+            round_trips[endpoint].run(command["count"], answer)
         else:
             answer = {"error": f"unknown op {op!r}"}
         print(json.dumps(answer), flush=True)
-    for env, _, _ in round_trips.values():
-        env.close()
+    for runner in round_trips.values():
+        runner.close()
 
 
 class Worker:
