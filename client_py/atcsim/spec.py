@@ -36,10 +36,12 @@ def config_to_proto(config: ConfigLike) -> "pb.EnvConfig":
 
 @dataclass(frozen=True)
 class Feature:
-    """One observation feature."""
+    """One observation feature and the range [low, high] its values lie in."""
     name: str
     unit: str
     is_flag: bool
+    low: float
+    high: float
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,8 @@ class EnvSpec:
     def from_proto(spec: "pb.EnvSpec") -> "EnvSpec":
         return EnvSpec(
             env=spec.env, num_agents=spec.num_agents, obs_dim=spec.obs_dim,
-            features=[Feature(f.name, f.unit, f.is_flag) for f in spec.obs_features],
+            features=[Feature(f.name, f.unit, f.is_flag, f.low, f.high)
+                      for f in spec.obs_features],
             action_dim=spec.action_dim, action_names=list(spec.action_names),
             action_low=spec.action_low, action_high=spec.action_high,
             max_steps=spec.max_steps, step_s=spec.step_s, termination=spec.termination,
@@ -74,9 +77,9 @@ class EnvSpec:
         return np.array([f.is_flag for f in self.features], dtype=bool)
 
     def observation_space(self) -> gymnasium.spaces.Box:
-        """One agent's observation: flags in [0, 1], other features unbounded."""
-        low = np.where(self.flag_mask, 0.0, -np.inf).astype(np.float32)
-        high = np.where(self.flag_mask, 1.0, np.inf).astype(np.float32)
+        """One agent's observation, each feature in the range the server declared."""
+        low = np.array([f.low for f in self.features], dtype=np.float32)
+        high = np.array([f.high for f in self.features], dtype=np.float32)
         return gymnasium.spaces.Box(low, high, dtype=np.float32)
 
     def action_space(self) -> gymnasium.spaces.Box:

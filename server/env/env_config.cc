@@ -1,5 +1,6 @@
 #include "server/env/env_config.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace atcsim {
@@ -238,37 +239,50 @@ EnvSpec MakeEnvSpec(const EnvConfig& c) {
                                   : std::vector<std::string>{"turn"};
   s.max_steps = c.max_steps();
   s.step_s = c.step_s;
-  auto add = [&s](const std::string& name, const char* unit, bool flag) {
-    s.obs_features.push_back(FeatureSpec{name, unit, flag});
+  // The ranges follow from the generator and the horizon (the protocol plays only generated
+  // scenarios): starts and exits lie in the square sector, speeds stay in their band, and no
+  // aircraft flies further than the top speed over max_time_s, so no two are ever further apart
+  // than the sector's diagonal plus twice that. Each range holds 0, the value of every feature of
+  // an absent aircraft's slot.
+  const double travel_nm = c.scenario.speed_max_kt * c.max_time_s / 3600.0;
+  const double reach_nm = c.scenario.sector_size_nm * std::sqrt(2.0) + 2.0 * travel_nm;
+  const double v_min = 0.0, v_max = c.scenario.speed_max_kt;
+  auto add = [&s](const std::string& name, const char* unit, bool flag, double low, double high) {
+    s.obs_features.push_back(
+        FeatureSpec{name, unit, flag, static_cast<float>(low), static_cast<float>(high)});
   };
   if (c.observation == ObservationKind::kStandard) {
-    add("own.sin_drift", "1", false);
-    add("own.cos_drift", "1", false);
-    add("own.distance_to_exit", "NM", false);
-    add("own.speed", "kt", false);
+    add("own.sin_drift", "1", false, -1, 1);
+    add("own.cos_drift", "1", false, -1, 1);
+    add("own.distance_to_exit", "NM", false, 0, reach_nm);
+    add("own.speed", "kt", false, v_min, v_max);
     for (int n = 0; n < c.num_neighbours; ++n) {
       const std::string p = "neighbour" + std::to_string(n) + ".";
-      add(p + "present", "flag", true);
-      add(p + "dx", "NM", false);
-      add(p + "dy", "NM", false);
-      add(p + "dvx", "kt", false);
-      add(p + "dvy", "kt", false);
-      add(p + "distance", "NM", false);
-      add(p + "time_to_cpa", "s", false);
-      add(p + "distance_at_cpa", "NM", false);
+      add(p + "present", "flag", true, 0, 1);
+      add(p + "dx", "NM", false, -reach_nm, reach_nm);
+      add(p + "dy", "NM", false, -reach_nm, reach_nm);
+      add(p + "dvx", "kt", false, -2 * v_max, 2 * v_max);
+      add(p + "dvy", "kt", false, -2 * v_max, 2 * v_max);
+      add(p + "distance", "NM", false, 0, reach_nm);
+      add(p + "time_to_cpa", "s", false, 0, c.cpa_time_cap_s);
+      add(p + "distance_at_cpa", "NM", false, 0, reach_nm);
     }
   } else {
-    add("own.speed", "kt", false);
-    add("own.optimal_speed", "kt", false);
-    add("own.sin_drift", "1", false);
-    add("own.cos_drift", "1", false);
+    // A missing neighbour is padded to badea_pad_distance_nm; the predicted distance looks
+    // badea_lookahead_s ahead at the relative speed, at most twice the top speed.
+    const double far_nm = std::max(reach_nm, c.badea_pad_distance_nm);
+    const double ahead_nm = 2.0 * v_max * c.badea_lookahead_s / 3600.0;
+    add("own.speed", "kt", false, v_min, v_max);
+    add("own.optimal_speed", "kt", false, v_min, v_max);
+    add("own.sin_drift", "1", false, -1, 1);
+    add("own.cos_drift", "1", false, -1, 1);
     for (int n = 0; n < c.num_neighbours; ++n) {
       const std::string p = "neighbour" + std::to_string(n) + ".";
-      add(p + "distance", "NM", false);
-      add(p + "predicted_distance", "NM", false);
-      add(p + "dx", "NM", false);
-      add(p + "dy", "NM", false);
-      add(p + "heading_difference", "deg", false);
+      add(p + "distance", "NM", false, 0, far_nm);
+      add(p + "predicted_distance", "NM", false, 0, far_nm + ahead_nm);
+      add(p + "dx", "NM", false, -reach_nm, reach_nm);
+      add(p + "dy", "NM", false, -reach_nm, reach_nm);
+      add(p + "heading_difference", "deg", false, -180, 180);
     }
   }
   s.obs_dim = static_cast<int>(s.obs_features.size());

@@ -96,11 +96,13 @@ Status SetConfigParam(const std::string& name, double value, EnvConfig* config);
 // Every numeric field, name -> value, in a fixed order (the names SetConfigParam takes).
 std::vector<std::pair<std::string, double>> ListConfigParams(const EnvConfig& config);
 
-// One observation feature: its name, unit and whether it is a 0/1 flag (flags are not normalised).
+// One observation feature: its name, unit, whether it is a 0/1 flag (flags are not normalised),
+// and the closed range every observation of it lies in, for the env's scenarios and horizon.
 struct FeatureSpec {
   std::string name;
   std::string unit;
   bool is_flag = false;
+  float low = 0.0f, high = 0.0f;
 };
 
 // What an env's agents see and do, sent once at the handshake.

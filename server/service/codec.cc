@@ -57,6 +57,8 @@ void EnvSpecToProto(const EnvSpec& spec, const EnvConfig& config, v2::EnvSpec* o
     p->set_name(f.name);
     p->set_unit(f.unit);
     p->set_is_flag(f.is_flag);
+    p->set_low(f.low);
+    p->set_high(f.high);
   }
   out->set_action_dim(spec.action_dim);
   for (const std::string& name : spec.action_names) out->add_action_names(name);

@@ -150,5 +150,18 @@ TEST_CASE("Config fields are settable and listable by name") {
   CHECK(seen);
 }
 
+TEST_CASE("Every feature range is finite and not empty") {
+  for (const char* name : {"SA", "PA", "PL5", "PL20", "RE"}) {
+    EnvConfig c;
+    REQUIRE(MakeEnvConfig(name, &c).ok());
+    for (const FeatureSpec& f : MakeEnvSpec(c).obs_features) {
+      INFO(name << " " << f.name);
+      CHECK(std::isfinite(f.low));
+      CHECK(std::isfinite(f.high));
+      CHECK(f.low < f.high);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace atcsim

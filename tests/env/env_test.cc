@@ -336,6 +336,35 @@ TEST_CASE("Same seed and actions give the same bits, different seeds differ") {
   }
 }
 
+TEST_CASE("Every observation lies in the spec's feature ranges") {
+  // Full turns every step, always the same way or at random, so aircraft wander as far as the
+  // horizon lets them; absent slots (zeros) are checked too.
+  for (const std::string& name : EnvNames()) {
+    for (int mode = 0; mode < 2; ++mode) {
+      auto env = MakeEnv(name, 20, 4);
+      const EnvSpec& spec = env->spec();
+      OwnedBuffers b(spec);
+      REQUIRE(env->Reset(3 + mode, b.view()).ok());
+      Rng rng(11);
+      std::vector<float> a(20 * spec.action_dim);
+      int checked = 0, outside = 0;
+      while (true) {
+        for (size_t k = 0; k < b.obs.size(); ++k) {
+          const FeatureSpec& f = spec.obs_features[k % spec.obs_dim];
+          outside += !(b.obs[k] >= f.low && b.obs[k] <= f.high);
+          ++checked;
+        }
+        if (env->episode_over()) break;
+        for (float& v : a) v = mode == 0 ? 1.0f : (rng.Uniform(-1, 1) < 0 ? -1.0f : 1.0f);
+        REQUIRE(env->Step(a.data(), b.view()).ok());
+      }
+      INFO(name << " mode " << mode);
+      CHECK(checked > 0);
+      CHECK(outside == 0);
+    }
+  }
+}
+
 TEST_CASE("CreateMany builds envs that share one spec and step like separate ones") {
   EnvConfig c;
   REQUIRE(MakeEnvConfig("PA", &c).ok());

@@ -2,10 +2,12 @@
 
 import dataclasses
 import os
+import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+from pettingzoo.utils.conversions import parallel_to_aec
 
 import atcsim
 from conftest import ENV_NAMES
@@ -33,12 +35,40 @@ def test_spaces_come_from_the_spec(server):
     obs_space = env.observation_space("aircraft_0")
     assert obs_space.shape == (36,)
     assert obs_space.low[4] == 0 and obs_space.high[4] == 1  # neighbour0.present is a flag
-    assert np.isinf(obs_space.high[5])
+    assert np.isfinite(obs_space.low).all() and np.isfinite(obs_space.high).all()
+    assert obs_space.high[3] == 500  # own.speed: the top of the generator's speed band
     assert env.action_space("aircraft_3").shape == (2,)
     assert env.spec.action_names == ["priority", "turn"]
     obs, infos = env.reset(seed=1)
     assert set(obs) == set(env.possible_agents)
     assert obs["aircraft_0"].dtype == np.float32
+    env.close()
+
+
+@pytest.mark.parametrize("name", ENV_NAMES)
+def test_observations_lie_in_the_space(server, name):
+    env = atcsim.parallel_env({"env": name, "num_aircraft": 8}, endpoint=server.endpoint)
+    obs, _ = env.reset(seed=5)
+    steps = 0
+    while env.agents:
+        for agent, o in obs.items():
+            assert env.observation_space(agent).contains(o), (agent, o)
+        # Full turns, all one way: the aircraft wander as far as the horizon lets them.
+        obs, *_ = env.step({a: env.action_space(a).high for a in env.agents})
+        steps += 1
+    assert steps > 10
+    env.close()
+
+
+def test_aec_api_test_passes_without_warnings(server):
+    """PettingZoo's AEC checker through its parallel-to-AEC wrapper: no warning (it warns about
+    infinite observation bounds, among other things)."""
+    env = parallel_to_aec(atcsim.parallel_env({"env": "SA", "num_aircraft": 6},
+                                              endpoint=server.endpoint))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        api_test(env, num_cycles=200)
+    assert [str(w.message) for w in caught] == []
     env.close()
 
 

@@ -45,6 +45,12 @@ TEST_CASE("Specs carry every feature and the resolved params") {
   CHECK(out.obs_dim() == 36);
   CHECK(out.obs_features_size() == 36);
   CHECK(out.obs_features(4).is_flag());
+  const EnvSpec spec = MakeEnvSpec(c);
+  for (int k = 0; k < 36; ++k) {
+    CHECK(out.obs_features(k).low() == spec.obs_features[k].low);
+    CHECK(out.obs_features(k).high() == spec.obs_features[k].high);
+  }
+  CHECK(out.obs_features(3).high() == 500.0f);  // own.speed: the top of the speed band
   CHECK(out.action_names_size() == 2);
   CHECK(out.termination() == "individual");
   CHECK(out.resolved_params().at("reward.priority") == -0.01);
