@@ -40,13 +40,6 @@ install_debian_packages() {
   fi
 }
 
-# The Python runtime that matches the generated code: protoc 3.X.Y pairs with protobuf 4.X.Y.
-protobuf_python_pin() {
-  local v
-  v="$(protoc --version | awk '{print $2}')"
-  echo "protobuf==4.${v#3.}"
-}
-
 # pip_install ARGS...: pip install into the venv, tried again when it fails. PyPI's Linux torch
 # wheel pulls about 3 GB of CUDA wheels, and one interrupted download once failed a CI run. Wheels
 # that completed are in pip's cache by then, so a retry downloads only what is missing.
@@ -74,7 +67,12 @@ setup_python() {
   pip_install --upgrade pip
   # --resume-retries (pip 25.1 and later, hence after the upgrade): pip resumes a broken download
   # itself before the whole install is tried again.
-  pip_install --resume-retries 20 -e "$ROOT/client_py[test,learn]" "$(protobuf_python_pin)"
+  # The package as a user installs it (pyproject.toml): scikit-build-core builds the server into
+  # it. Not editable, so the tests run against what is installed; build-py/ keeps the build, so
+  # installing again after a change rebuilds only what changed.
+  pip_install --resume-retries 20 \
+    --config-settings=cmake.define.ATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" \
+    "$ROOT[test,learn]"
 }
 
 # build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default),

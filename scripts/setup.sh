@@ -3,17 +3,19 @@
 # and installs the Python client into a project-local virtual environment (.venv).
 source "$(dirname "$0")/common.sh"
 #   --no-python   only the C++ side (the server Docker image)
-#   --main-only   build only what the main job runs (server, tools, Python protocol module)
-python=1 targets=()
+#   --main-only   only what the main job runs: the Python package with its own server
+python=1 cpp=1
 for arg in "$@"; do
   case "$arg" in
     --no-python) python=0 ;;
-    --main-only) targets=(atcsim-server atcsim-baseline atcsim_proto_py) ;;
+    --main-only) cpp=0 ;;
     *) echo "setup.sh: unknown option $arg" >&2; exit 2 ;;
   esac
 done
 install_debian_packages
-build_cpp Release "$BUILD_DIR" "${targets[@]}"
+if [ "$cpp" -eq 1 ]; then
+  build_cpp Release "$BUILD_DIR"
+fi
 if [ "$python" -eq 1 ]; then
   setup_python
 fi

@@ -9,18 +9,23 @@ import tempfile
 import threading
 from typing import Iterable, Optional, Sequence
 
+# Where `pip install .` puts the server it builds.
+_PACKAGED = os.path.join(os.path.dirname(__file__), "bin", "atcsim-server")
+# The source tree's CMake build, for a client run from the repository without installing.
 _REPO_BUILD = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "build"))
 
 
 def find_server_binary() -> str:
-    """The atcsim-server to run: $ATCSIM_SERVER, the repository's build/, or the PATH."""
-    candidates = [os.environ.get("ATCSIM_SERVER"), os.path.join(_REPO_BUILD, "atcsim-server"),
-                  shutil.which("atcsim-server")]
+    """The atcsim-server to run: $ATCSIM_SERVER, the one installed with this package, the
+    repository's build/, or the PATH."""
+    candidates = [os.environ.get("ATCSIM_SERVER"), _PACKAGED,
+                  os.path.join(_REPO_BUILD, "atcsim-server"), shutil.which("atcsim-server")]
     for path in candidates:
         if path and os.path.isfile(path) and os.access(path, os.X_OK):
             return path
     raise FileNotFoundError(
-        "atcsim-server not found: build it (scripts/setup.sh) or set $ATCSIM_SERVER")
+        "atcsim-server not found: install the package with `pip install .` from the repository "
+        "(which builds it), or set $ATCSIM_SERVER to a server binary")
 
 
 class LocalServer:
@@ -90,3 +95,13 @@ class LocalServer:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def main() -> None:
+    """The `atcsim-server` command a pip install puts on the PATH: runs the packaged server with
+    the given flags, in this process."""
+    import sys
+    if not os.access(_PACKAGED, os.X_OK):
+        sys.exit(f"atcsim-server: this installation has no server at {_PACKAGED}; "
+                 "reinstall the package with `pip install .` from the repository")
+    os.execv(_PACKAGED, [_PACKAGED, *sys.argv[1:]])
