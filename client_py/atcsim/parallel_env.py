@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from typing import Any, Dict, Optional
 
+import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
 from atcsim.connection import Connection
 from atcsim.local_server import LocalServer
-from atcsim.remote_pool import RemotePool, close_quietly
+from atcsim.remote_pool import RemotePool, close_quietly, remake
+from atcsim.render import sector_image
 from atcsim.spec import ConfigLike
 
 
@@ -24,19 +26,35 @@ class AtcsimParallelEnv(ParallelEnv):
 
     ``reset(seed=s)`` plays the scenario generated from seed ``s``; ``reset()`` the env's next
     seed; ``reset(options={"scenario_set": "test", "scenario_index": 7})`` a fixed scenario.
+
+    ``render_mode="rgb_array"``: ``render()`` returns a picture of the sector [512, 512, 3]
+    (uint8) with each aircraft's track since the reset. An env pickles to its constructor's
+    arguments and unpickles into a fresh connection to the same endpoint, or to a fresh private
+    server where it had one; the episode in progress does not travel.
     """
 
-    metadata = {"name": "atcsim_v1", "render_modes": []}
+    metadata = {"name": "atcsim_v1", "render_modes": ["rgb_array"]}
 
     def __init__(self, config: ConfigLike, endpoint: Optional[str] = None, seed: int = 0,
                  timeout_s: float = 60.0, with_state: bool = False,
-                 shared_memory: Optional[bool] = None):
+                 shared_memory: Optional[bool] = None, render_mode: Optional[str] = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; one of None, "
+                             + ", ".join(repr(m) for m in self.metadata["render_modes"]))
+        self._init_args = {"config": dict(config) if not isinstance(config, str) else config,
+                           "endpoint": endpoint, "seed": seed, "timeout_s": timeout_s,
+                           "with_state": with_state, "shared_memory": shared_memory,
+                           "render_mode": render_mode}
+        self.render_mode = render_mode
+        self._with_state = with_state
+        self._tracks: list[np.ndarray] = []
         self._server = LocalServer() if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
                                       timeout_s=timeout_s)
         try:
             self._pool = RemotePool(self._connection, config, 1, base_seed=seed,
-                                    with_state=with_state, shared_memory=shared_memory)
+                                    with_state=with_state or render_mode is not None,
+                                    shared_memory=shared_memory)
         except Exception:
             self.close()
             raise
@@ -69,7 +87,7 @@ class AtcsimParallelEnv(ParallelEnv):
         else:
             batch = self._pool.reset()
         self.agents = list(self.possible_agents)
-        self.state_array = batch.state[0] if batch.state is not None else None
+        self._keep_state(batch, reset=True)
         obs = dict(zip(self.possible_agents, batch.obs[0]))  # row views, made in one pass
         return obs, {a: {} for a in self.agents}
 
@@ -96,7 +114,7 @@ class AtcsimParallelEnv(ParallelEnv):
                 for row, value in zip(rows, values):
                     joint[0, row] = np.asarray(value, dtype=np.float32)
         batch = self._pool.step(joint)
-        self.state_array = batch.state[0] if batch.state is not None else None
+        self._keep_state(batch, reset=False)
         episode = next((e for e in batch.episodes if not e["closed_by_autoreset"]), None)
         # Python lists and row views made once per step, not numpy scalars per agent.
         agents = self.agents
@@ -121,6 +139,31 @@ class AtcsimParallelEnv(ParallelEnv):
                        if not (terminations[agent] or truncations[agent])]
         return obs, rewards, terminations, truncations, infos
 
+    def _keep_state(self, batch, reset: bool) -> None:
+        if batch.state is None:
+            return
+        if self._with_state:
+            self.state_array = batch.state[0]
+        if self.render_mode is not None:
+            if reset:
+                self._tracks = []
+            self._tracks.append(batch.state[0].copy())
+
+    def render(self) -> Optional[np.ndarray]:
+        """With render_mode "rgb_array", the sector now [512, 512, 3]; None without one."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called on an env made without a render_mode; "
+                                  "make it with render_mode='rgb_array'")
+            return None
+        if not self._tracks:
+            raise RuntimeError("render() before reset()")
+        side = self.spec.params.get("scenario.sector_size_nm", 120.0)
+        separation = self.spec.params.get("sim.separation_nm", 5.0)
+        return sector_image(self._tracks, side, separation)
+
+    def __reduce__(self):
+        return (remake, (type(self), self._init_args))
+
     def close(self) -> None:
         close_quietly(getattr(self, "_pool", None), getattr(self, "_connection", None),
                       getattr(self, "_server", None))
@@ -131,3 +174,4 @@ class AtcsimParallelEnv(ParallelEnv):
             self.close()
         except Exception:
             pass
+

@@ -194,6 +194,12 @@ class Batch:
         return Batch.from_record(b, record, layout, env_ids)
 
 
+def remake(cls, init_args: Dict[str, Any]):
+    """Unpickles an env: a fresh one from its constructor's arguments (``__reduce__``)."""
+    args = dict(init_args)
+    return cls(args.pop("config"), **args)
+
+
 def close_quietly(pool: Optional["RemotePool"], connection, server) -> None:
     """Closes an env's pool, connection and private server, in that order, ignoring a server
     that is already gone (envs call it from close() and __del__)."""

@@ -9,7 +9,7 @@ import numpy as np
 
 from atcsim.connection import Connection
 from atcsim.local_server import LocalServer
-from atcsim.remote_pool import Batch, RemotePool, close_quietly
+from atcsim.remote_pool import Batch, RemotePool, close_quietly, remake
 from atcsim.spec import ConfigLike
 
 
@@ -28,12 +28,20 @@ class AtcsimVectorEnv:
     instead of travelling through the socket; None (the default) uses it where it works, True
     requires it, False keeps to the socket (``RemotePool``). Either way the arrays are the same,
     read-only views of the reply.
+
+    An env pickles to its constructor's arguments and unpickles into a fresh connection to the
+    same endpoint, or to a fresh private server where it had one; its episodes do not travel.
     """
 
     def __init__(self, config: ConfigLike, num_envs: int, endpoint: Optional[str] = None,
                  seed: int = 0, seeds: Optional[Sequence[int]] = None, threads: int = 1,
                  timeout_s: float = 60.0, with_state: bool = False,
                  shared_memory: Optional[bool] = None):
+        self._init_args = {"config": dict(config) if not isinstance(config, str) else config,
+                           "num_envs": num_envs, "endpoint": endpoint, "seed": seed,
+                           "seeds": None if seeds is None else list(seeds), "threads": threads,
+                           "timeout_s": timeout_s, "with_state": with_state,
+                           "shared_memory": shared_memory}
         self._server = LocalServer(threads=threads) if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
                                       timeout_s=timeout_s)
@@ -115,6 +123,9 @@ class AtcsimVectorEnv:
         batch = self._pool.step(actions, env_ids)
         self.last_batch = batch
         return batch.obs, batch.reward, batch.terminated, batch.truncated, self._info(batch)
+
+    def __reduce__(self):
+        return (remake, (type(self), self._init_args))
 
     def close(self) -> None:
         close_quietly(getattr(self, "_pool", None), getattr(self, "_connection", None),

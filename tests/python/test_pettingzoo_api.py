@@ -220,3 +220,75 @@ def test_an_env_dropped_without_close_stops_its_private_server():
     gc.collect()
     assert alive() is None  # nothing (no method cache) holds it
     assert process.wait(timeout=10) == 0
+
+
+def test_render_rgb_array_draws_the_sector(server):
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 6}, endpoint=server.endpoint,
+                              render_mode="rgb_array")
+    env.reset(seed=3)
+    first = env.render()
+    assert first.shape == (512, 512, 3) and first.dtype == np.uint8
+    coloured = (first.max(-1) - first.min(-1)) > 60
+    assert coloured.sum() > 6 * 20  # six aircraft's dots and exit crosses
+    for _ in range(20):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    later = env.render()
+    assert ((later.max(-1) - later.min(-1)) > 60).sum() > coloured.sum()  # the tracks grew
+    env.close()
+
+
+def test_pettingzoo_render_test(server):
+    """PettingZoo's render checker, an AEC one, through its parallel-to-AEC wrapper. It first
+    makes the env with render_mode "human" only to read the metadata; atcsim refuses a mode it
+    lacks, so that one call gets None."""
+    from pettingzoo.test import render_test
+
+    def make(render_mode=None):
+        return parallel_to_aec(atcsim.parallel_env(
+            {"env": "PL5", "num_aircraft": 5}, endpoint=server.endpoint,
+            render_mode=None if render_mode == "human" else render_mode))
+    render_test(make)
+
+
+def test_render_mode_is_checked(server):
+    with pytest.raises(ValueError, match="unknown render_mode 'human'; one of None, 'rgb_array'"):
+        atcsim.parallel_env("SA", endpoint=server.endpoint, render_mode="human")
+    env = atcsim.parallel_env("SA", endpoint=server.endpoint)
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert env.render_mode is None and env.render() is None
+    env.close()
+
+
+@pytest.mark.parametrize("private", [False, True])
+def test_an_env_pickles_to_a_fresh_connection(server, private):
+    import pickle
+    env = atcsim.parallel_env({"env": "SA", "num_aircraft": 6}, seed=9,
+                              endpoint=None if private else server.endpoint)
+    first, _ = env.reset()
+    copy = pickle.loads(pickle.dumps(env))
+    if private:  # its own private server, not the original's
+        assert copy._server is not None and copy._server.endpoint != env._server.endpoint
+    else:
+        assert copy._server is None and copy._connection is not env._connection
+    again, _ = copy.reset()  # the same seed: the same first scenario
+    for agent in env.possible_agents:
+        np.testing.assert_array_equal(first[agent], again[agent])
+    env.step({a: env.action_space(a).sample() for a in env.agents})  # both still work
+    copy.step({a: copy.action_space(a).sample() for a in copy.agents})
+    env.close()
+    copy.close()
+
+
+def test_unpickling_against_a_server_that_is_gone_fails_in_time(server_factory):
+    import pickle
+    import time
+    gone = server_factory()
+    env = atcsim.parallel_env("SA", endpoint=gone.endpoint, timeout_s=2.0)
+    data = pickle.dumps(env)
+    env.close()
+    gone.stop()
+    t0 = time.monotonic()
+    with pytest.raises(atcsim.AtcsimError):
+        pickle.loads(data)
+    assert time.monotonic() - t0 < 6.0

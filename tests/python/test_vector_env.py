@@ -150,3 +150,18 @@ def test_decode_copies_a_misaligned_frame_and_rejects_a_wrong_size(server):
         pool.decode(body, ids[:8], blob)
     pool.close()
     conn.close()
+
+
+def test_a_vector_env_pickles_to_a_fresh_connection(server):
+    import pickle
+    venv = atcsim.vector_env({"env": "PL5", "num_aircraft": 6}, 3, endpoint=server.endpoint,
+                             seed=4)
+    first, _ = venv.reset()
+    copy = pickle.loads(pickle.dumps(venv))
+    assert copy.num_envs == 3 and copy._connection is not venv._connection
+    again, _ = copy.reset()
+    np.testing.assert_array_equal(first, again)
+    venv.step(venv.no_action())
+    copy.step(copy.no_action())
+    venv.close()
+    copy.close()

@@ -9,6 +9,8 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
+from atcsim.render import exit_on_border
+
 
 def _matplotlib():
     import matplotlib
@@ -62,20 +64,6 @@ def training_curves(run_dirs: Dict[str, str], path: str, window: int = 20) -> No
     plt.close(fig)
 
 
-def _exit_on_border(x: float, y: float, heading_deg: float, side: float):
-    """Where the ray from (x, y) along the heading meets the square's border: the exit point,
-    since every aircraft starts heading straight at its exit."""
-    dx, dy = math.sin(math.radians(heading_deg)), math.cos(math.radians(heading_deg))
-    ts = []
-    for edge, d, p in ((0.0, dx, x), (side, dx, x), (0.0, dy, y), (side, dy, y)):
-        if abs(d) > 1e-12:
-            t = (edge - p) / d
-            if t > 0:
-                ts.append(t)
-    t = min(ts)
-    return x + t * dx, y + t * dy
-
-
 def record_scenario(venv, policy: Optional[Callable], scenario_set: str, index: int) -> Dict:
     """Plays one scenario in a 1-env vector env made with ``with_state=True``; returns tracks
     [steps + 1, A, 4], the executed commands and the intrusion positions."""
@@ -122,7 +110,7 @@ def scenario_picture(recordings: Dict[str, Dict], path: str, side: float = 120.0
             xs, ys = tracks[:last + 1, i, 0], tracks[:last + 1, i, 1]
             line, = ax.plot(xs, ys, lw=1)
             ax.plot(xs[0], ys[0], "o", color=line.get_color(), ms=5)
-            ex, ey = _exit_on_border(tracks[0, i, 0], tracks[0, i, 1], tracks[0, i, 2], side)
+            ex, ey = exit_on_border(tracks[0, i, 0], tracks[0, i, 1], tracks[0, i, 2], side)
             ax.plot(ex, ey, "x", color=line.get_color(), ms=8, mew=2)
         if rec["intrusions"]:
             ix, iy = zip(*rec["intrusions"])
