@@ -10,6 +10,7 @@ close; pass ``endpoint="tcp://host:port"`` to use a running ``atcsim-server``.
 
 from atcsim.connection import Connection
 from atcsim.errors import AtcsimError, AtcsimTimeout
+from atcsim.gymnasium_vector_env import AtcsimGymnasiumVectorEnv
 from atcsim.local_server import LocalServer
 from atcsim.parallel_env import AtcsimParallelEnv
 from atcsim.remote_pool import Batch, RemotePool
@@ -29,5 +30,13 @@ def vector_env(config, num_envs, endpoint=None, **kwargs) -> AtcsimVectorEnv:
     return AtcsimVectorEnv(config, num_envs, endpoint=endpoint, **kwargs)
 
 
-__all__ = ["AtcsimError", "AtcsimTimeout", "AtcsimParallelEnv", "AtcsimVectorEnv", "Batch",
-           "Connection", "EnvSpec", "LocalServer", "RemotePool", "parallel_env", "vector_env"]
+def gymnasium_vector_env(config, num_envs, endpoint=None,
+                         **kwargs) -> AtcsimGymnasiumVectorEnv:
+    """``num_envs`` scenarios as a ``gymnasium.vector.VectorEnv``: joint observations and
+    actions, one reward and one pair of flags per scenario (per-agent arrays in ``info``)."""
+    return AtcsimGymnasiumVectorEnv(config, num_envs, endpoint=endpoint, **kwargs)
+
+
+__all__ = ["AtcsimError", "AtcsimGymnasiumVectorEnv", "AtcsimTimeout", "AtcsimParallelEnv",
+           "AtcsimVectorEnv", "Batch", "Connection", "EnvSpec", "LocalServer", "RemotePool",
+           "gymnasium_vector_env", "parallel_env", "vector_env"]
