@@ -72,7 +72,7 @@ setup_python() {
   # installing again after a change rebuilds only what changed.
   pip_install --resume-retries 20 \
     --config-settings=cmake.define.ATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" \
-    "$ROOT[test,learn,sb3]"
+    "$ROOT[test,learn,sb3,rllib]"
 }
 
 # build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default),
