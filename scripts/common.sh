@@ -59,8 +59,10 @@ pip_install() {
   return 1
 }
 
+# setup_python [EXTRAS]: the package with the given extras (default: all of them, for the tests).
 setup_python() {
-  log "Python environment in $VENV"
+  local extras="${1:-test,learn,sb3,rllib}"
+  log "Python environment in $VENV: the package with [$extras]"
   if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
   fi
@@ -72,7 +74,7 @@ setup_python() {
   # installing again after a change rebuilds only what changed.
   pip_install --resume-retries 20 \
     --config-settings=cmake.define.ATCSIM_X86_LEVEL="${ATCSIM_X86_LEVEL:-auto}" \
-    "$ROOT[test,learn,sb3,rllib]"
+    "$ROOT[$extras]"
 }
 
 # build_cpp [BUILD_TYPE [DIR [TARGET...]]]: configures and builds (every target by default),

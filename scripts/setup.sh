@@ -4,11 +4,11 @@
 source "$(dirname "$0")/common.sh"
 #   --no-python   only the C++ side (the server Docker image)
 #   --main-only   only what the main job runs: the Python package with its own server
-python=1 cpp=1
+python=1 cpp=1 extras=""
 for arg in "$@"; do
   case "$arg" in
     --no-python) python=0 ;;
-    --main-only) cpp=0 ;;
+    --main-only) cpp=0 extras=learn ;;
     *) echo "setup.sh: unknown option $arg" >&2; exit 2 ;;
   esac
 done
@@ -17,5 +17,5 @@ if [ "$cpp" -eq 1 ]; then
   build_cpp Release "$BUILD_DIR"
 fi
 if [ "$python" -eq 1 ]; then
-  setup_python
+  setup_python $extras
 fi
