@@ -1,0 +1,65 @@
+"""atcsim.rllib against real servers: the env creator spreads env runners over the servers it is
+given, and RLlib's PPO and SAC train with one shared policy and two env runners."""
+
+import numpy as np
+import pytest
+import ray
+from ray.rllib.env.env_context import EnvContext
+
+from atcsim import Connection, rllib
+from atcsim._proto import pb
+
+CONFIG = {"env": "SA", "num_aircraft": 5, "num_neighbours": 2}
+
+
+def env_steps(endpoint: str) -> int:
+    connection = Connection(endpoint, timeout_s=10)
+    try:
+        return connection.call("stats", pb.StatsRequest()).env_steps
+    finally:
+        connection.close()
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_the_creator_spreads_runners_over_the_endpoints(server_factory):
+    a, b = server_factory(), server_factory()
+    config = {**CONFIG, "endpoints": [a.endpoint, b.endpoint], "seed": 3}
+    envs = [rllib.env_creator(EnvContext(config, worker_index=w)) for w in (1, 2, 3)]
+    observations = []
+    for env in envs:
+        obs, _ = env.reset()
+        observations.append(np.concatenate(list(obs.values())))
+    assert [e.par_env._connection.endpoint for e in envs] == [a.endpoint, b.endpoint, a.endpoint]
+    # Each runner plays its own seeds, not its neighbour's.
+    assert not np.array_equal(observations[0], observations[1])
+    assert not np.array_equal(observations[0], observations[2])
+    for env in envs:
+        env.close()
+
+
+@pytest.mark.parametrize("algorithm", ["ppo", "sac"])
+def test_rllib_trains_against_two_servers(server_factory, local_ray, algorithm):
+    a, b = server_factory(), server_factory()
+    env_config = {**CONFIG, "endpoints": [a.endpoint, b.endpoint]}
+    if algorithm == "ppo":
+        config = rllib.ppo_config(env_config).training(train_batch_size=400, minibatch_size=100,
+                                                       num_epochs=1)
+        loss = "policy_loss"
+    else:
+        config = rllib.sac_config(env_config).training(
+            num_steps_sampled_before_learning_starts=200, train_batch_size=64)
+        loss = "qf_loss"
+    algo = config.build_algo()
+    try:
+        for _ in range(2):
+            result = algo.train()
+    finally:
+        algo.stop()
+    assert loss in result["learners"][rllib.POLICY]
+    assert env_steps(a.endpoint) > 0 and env_steps(b.endpoint) > 0  # both servers stepped
