@@ -55,15 +55,22 @@ def grid() -> List[Run]:
     return runs
 
 
-def _train_cmd(run: Run, profile: Dict, out: str, endpoint: str, extra: List[str]) -> List[str]:
+def train_args(run: Run, profile: Dict, out: str, extra: List[str]) -> List[str]:
+    """atcsim.train's arguments for one run of the grid, resuming from ``out`` if it holds one."""
     episodes = profile["pl20_episodes"] if run.env == "PL20" else profile["episodes"]
-    return [sys.executable, "-m", "atcsim.train", "--env", run.env, "--termination",
-            run.termination, "--neighbours", str(run.neighbours), "--aircraft", str(run.aircraft),
-            "--episodes", str(episodes), "--max-minutes", str(profile["max_minutes"]),
-            "--endpoint", endpoint, "--out", out, "--resume", "--no-progress", *extra]
+    return ["--env", run.env, "--termination", run.termination, "--neighbours",
+            str(run.neighbours), "--aircraft", str(run.aircraft), "--episodes", str(episodes),
+            "--max-minutes", str(profile["max_minutes"]), "--out", out, "--resume",
+            "--no-progress", *extra]
 
 
-def _best_model(run_dir: str) -> str:
+def _train_cmd(run: Run, profile: Dict, out: str, endpoint: str, extra: List[str]) -> List[str]:
+    return [sys.executable, "-m", "atcsim.train", "--endpoint", endpoint,
+            *train_args(run, profile, out, extra)]
+
+
+def best_model(run_dir: str) -> str:
+    """The best validated model of a run, or its final one."""
     index = os.path.join(run_dir, "best", "index.json")
     if os.path.exists(index):
         with open(index) as f:
@@ -73,12 +80,21 @@ def _best_model(run_dir: str) -> str:
     return os.path.join(run_dir, "final.pt")
 
 
+def evaluate_run(run: Run, run_dir: str, profile: Dict, endpoint: Optional[str]) -> List[Dict]:
+    """Evaluates a run's best model on its test sizes; writes and returns the table."""
+    from atcsim.evaluate import evaluate
+    from atcsim.learn.policy import Policy
+    policy = Policy.load(best_model(run_dir))
+    result = evaluate(policy.env_config_any_size(), policy, run.test_counts,
+                      profile["scenarios"], endpoint, policy_name="model")
+    with open(os.path.join(run_dir, "eval.json"), "w") as f:
+        json.dump(result["table"], f, indent=1)
+    return result["table"]
+
+
 def run_grid(runs: List[Run], profile: Dict, out_dir: str, endpoints: List[str], parallel: int,
              extra: List[str], log=print) -> List[Dict]:
     """Trains and evaluates every run not finished yet; returns the results of all runs."""
-    from atcsim.evaluate import evaluate
-    from atcsim.learn.policy import Policy
-
     os.makedirs(out_dir, exist_ok=True)
     pending = [r for r in runs if not os.path.exists(os.path.join(out_dir, r.name, "eval.json"))]
     running: List = []
@@ -110,14 +126,14 @@ def run_grid(runs: List[Run], profile: Dict, out_dir: str, endpoints: List[str],
                     f"{run_dir}/train.log")
                 continue
             open(os.path.join(run_dir, "trained"), "w").close()
-            policy = Policy.load(_best_model(run_dir))
-            env_config = policy.env_config_any_size()
-            result = evaluate(env_config, policy, run.test_counts, profile["scenarios"],
-                              endpoints[0], policy_name="model")
-            with open(os.path.join(run_dir, "eval.json"), "w") as f:
-                json.dump(result["table"], f, indent=1)
+            evaluate_run(run, run_dir, profile, endpoints[0])
             log(f"[{time.strftime('%H:%M:%S')}] evaluated {run.name}")
         running = still
+    return collect_results(runs, out_dir)
+
+
+def collect_results(runs: List[Run], out_dir: str) -> List[Dict]:
+    """The evaluation tables of the runs that have one in out_dir/NAME/eval.json."""
     results = []
     for run in runs:
         path = os.path.join(out_dir, run.name, "eval.json")
@@ -153,6 +169,9 @@ def main(argv=None) -> int:
     p.add_argument("--max-minutes", type=float, default=None, help="override the profile")
     p.add_argument("--train-arg", action="append", default=[],
                    help="extra argument passed to atcsim.train (repeatable)")
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run the grid as Ray Tune trials, on a local Ray (no ADDRESS) or the "
+                        "cluster at ADDRESS (host:port, or auto); needs the rllib extra")
     a = p.parse_args(argv)
     profile = dict(PROFILES[a.profile])
     if a.max_minutes is not None:
@@ -161,6 +180,11 @@ def main(argv=None) -> int:
     if a.only:
         keys = a.only.split(",")
         runs = [r for r in runs if any(r.name.startswith(k) for k in keys)]
+    extra = [x for arg in a.train_arg for x in arg.split()]
+    if a.ray is not None:
+        from atcsim.tune_grid import run_grid_on_ray
+        run_grid_on_ray(runs, profile, a.out, None if a.ray == "local" else a.ray, extra)
+        return _write_table(collect_results(runs, a.out), a.out, a.profile)
     server: Optional[object] = None
     if a.endpoints:
         endpoints = a.endpoints.split(",")
@@ -168,15 +192,18 @@ def main(argv=None) -> int:
         import atcsim
         server = atcsim.LocalServer(bind="tcp://127.0.0.1:0", threads=1)
         endpoints = [server.endpoint]
-    extra = [x for arg in a.train_arg for x in arg.split()]
     try:
         results = run_grid(runs, profile, a.out, endpoints, a.parallel, extra)
     finally:
         if server is not None:
             server.stop()
+    return _write_table(results, a.out, a.profile)
+
+
+def _write_table(results: List[Dict], out_dir: str, profile: str) -> int:
     table = results_table(results)
-    with open(os.path.join(a.out, "results.md"), "w") as f:
-        f.write(f"# Experiment grid, profile {a.profile}\n\n{table}\n")
+    with open(os.path.join(out_dir, "results.md"), "w") as f:
+        f.write(f"# Experiment grid, profile {profile}\n\n{table}\n")
     print(table)
     return 0
 

@@ -9,7 +9,7 @@ import json
 import os
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 import numpy as np
 import torch
@@ -152,10 +152,13 @@ class _Logs:
 
 
 class Trainer:
-    """Trains one policy; ``run()`` returns a summary with the measured costs."""
+    """Trains one policy; ``run()`` returns a summary with the measured costs. ``on_event``, if
+    given, is called with ("validation", the validation row) after each validation and with
+    ("checkpoint", {"episode": n}) after each checkpoint is written (a tuner reports them)."""
 
     def __init__(self, config: TrainConfig, out_dir: str, endpoint: Optional[str] = None,
-                 resume: bool = False, progress: bool = True):
+                 resume: bool = False, progress: bool = True,
+                 on_event: Optional[Callable[[str, Dict[str, Any]], None]] = None):
         for name in ("demo_episodes", "bc_updates", "critic_warmup_updates"):
             if getattr(config, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
@@ -165,6 +168,7 @@ class Trainer:
         self.config = config
         self.out_dir = out_dir
         self.progress = progress
+        self.on_event = on_event or (lambda event, row: None)
         self.checkpoint_path = os.path.join(out_dir, "checkpoint.pt")
         self.resume = _check_run_dir(out_dir, config, resume)
         os.makedirs(os.path.join(out_dir, "best"), exist_ok=True)
@@ -254,6 +258,7 @@ class Trainer:
                 ck["replay"] = buffer.state_dict()
             torch.save(ck, self.checkpoint_path + ".tmp")
             os.replace(self.checkpoint_path + ".tmp", self.checkpoint_path)
+            self.on_event("checkpoint", {"episode": state["episodes"]})
 
         ids = list(range(c.num_envs))
         obs, info = venv.reset(options={"env_ids": ids, "scenario_set": "train",
@@ -332,13 +337,15 @@ class Trainer:
                         s = summarize(run_scenarios(val_env, policy, "validation",
                                                     range(c.validation_scenarios)))
                         timing["validate"] += time.perf_counter() - tv
-                        logs.validation({"episode": state["episodes"],
-                                         "env_steps": state["env_steps"],
-                                         "wall_s": round(wall(), 3), "reward": s["reward"],
-                                         "intrusions": s["intrusions"],
-                                         "actions_per_aircraft": s["actions_per_aircraft"],
-                                         "distance_overhead": s["distance_overhead"],
-                                         "exited": s["exited"]})
+                        checked = {"episode": state["episodes"],
+                                   "env_steps": state["env_steps"],
+                                   "wall_s": round(wall(), 3), "reward": s["reward"],
+                                   "intrusions": s["intrusions"],
+                                   "actions_per_aircraft": s["actions_per_aircraft"],
+                                   "distance_overhead": s["distance_overhead"],
+                                   "exited": s["exited"]}
+                        logs.validation(checked)
+                        self.on_event("validation", checked)
                         self._save_best(state["best"], policy, state["episodes"], s["reward"])
                     if state["episodes"] % c.checkpoint_every == 0:
                         checkpoint()

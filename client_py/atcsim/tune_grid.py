@@ -1,0 +1,103 @@
+"""The experiment grid on Ray Tune (``python -m atcsim.experiments --ray [ADDRESS]``).
+
+Each run of the grid is one Tune trial of the project's learner (atcsim.learn.trainer), with its
+own private server on the node Ray places it on: every validation is reported to Tune, and every
+checkpoint (the whole run directory: networks, optimiser, replay buffer, logs, best models) goes
+through Tune's storage. A grid stopped halfway is resumed by running the same command again: the
+finished trials stay, the others continue from their last checkpoint. At the end each run's
+directory is copied to OUT/NAME, as the process pool leaves it, and the same results table is
+written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict
+from typing import Dict, List, Optional
+
+import ray
+from ray import tune
+
+from atcsim.experiments import Run, evaluate_run, train_args
+
+# Tune's experiment directory inside OUT.
+EXPERIMENT = "tune"
+# What a trial holds on its node: one learner thread and its private server's thread.
+TRIAL_RESOURCES = {"cpu": 1}
+
+
+def _trial(config: Dict) -> None:
+    """One run of the grid as a Tune function trainable."""
+    from atcsim.learn.trainer import Trainer
+    from atcsim.train import build_parser, config_from_args
+
+    run = Run(**config["run"])
+    run_dir = os.path.join(tune.get_context().get_trial_dir(), run.name)
+    checkpoint = tune.get_checkpoint()
+    if checkpoint is not None:  # resumed: the run directory as it was at its last checkpoint
+        with checkpoint.as_directory() as saved:
+            shutil.copytree(saved, run_dir, dirs_exist_ok=True)
+        with open(os.path.join(run_dir, "train.csv")) as f:
+            episodes = sum(1 for _ in f) - 1
+        with open(os.path.join(run_dir, "resumes.jsonl"), "a") as f:
+            f.write(json.dumps({"node": ray.get_runtime_context().get_node_id(),
+                                "from_episode": episodes}) + "\n")
+    if os.path.exists(os.path.join(run_dir, "eval.json")):
+        return  # finished before the grid stopped
+    last: Dict = {}
+
+    def report(event: str, row: Dict) -> None:
+        if event == "validation":
+            last.update({f"validation_{k}": v for k, v in row.items()})
+            tune.report(dict(last))
+        else:
+            tune.report({**last, "checkpoint_episode": row["episode"]},
+                        checkpoint=tune.Checkpoint.from_directory(run_dir))
+
+    args = build_parser().parse_args(train_args(run, config["profile"], run_dir,
+                                                config["extra"]))
+    trainer = Trainer(config_from_args(args), run_dir, endpoint=None, resume=True,
+                      progress=False, on_event=report)
+    try:
+        trainer.run()
+    finally:
+        trainer.close()
+    table = evaluate_run(run, run_dir, config["profile"], endpoint=None)
+    tune.report({**last, "evaluated": 1, "intrusions_test": table[0]["model"]["intrusions"]},
+                checkpoint=tune.Checkpoint.from_directory(run_dir))
+
+
+def run_grid_on_ray(runs: List[Run], profile: Dict, out_dir: str, address: Optional[str],
+                    extra: List[str], log=print) -> None:
+    """Runs (or resumes) the grid as Tune trials; copies each finished run to out_dir/NAME."""
+    out_dir = os.path.abspath(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as e:
+            raise SystemExit(f"cannot reach the Ray cluster at {address}: {e}") from None
+    path = os.path.join(out_dir, EXPERIMENT)
+    trainable = tune.with_resources(_trial, TRIAL_RESOURCES)
+    if tune.Tuner.can_restore(path):
+        log(f"resuming the grid in {path}")
+        tuner = tune.Tuner.restore(path, trainable, resume_unfinished=True, resume_errored=True)
+    else:
+        space = {"run": tune.grid_search([asdict(r) for r in runs]), "profile": profile,
+                 "extra": extra}
+        tuner = tune.Tuner(trainable, param_space=space, run_config=tune.RunConfig(
+            name=EXPERIMENT, storage_path=out_dir, verbose=0,
+            checkpoint_config=tune.CheckpointConfig(num_to_keep=1)))
+    for result in tuner.fit():
+        if result.error is not None:
+            log(f"a trial failed: {result.error}")
+            continue
+        if result.checkpoint is None:
+            continue
+        with result.checkpoint.as_directory() as saved:
+            name = Run(**result.config["run"]).name
+            if os.path.exists(os.path.join(saved, "eval.json")):
+                shutil.copytree(saved, os.path.join(out_dir, name), dirs_exist_ok=True)
+                log(f"{name}: done")

@@ -1,0 +1,65 @@
+"""The experiment grid on Ray Tune (python -m atcsim.experiments --ray), on a local Ray: trials
+train and are evaluated into the same layout and table as the process pool, a finished grid
+run again trains nothing, and a grid interrupted mid-run resumes its trial from the checkpoint
+Tune stored."""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+ONLY = "SA_individual_N2_M10"
+TRAIN = ("--num-envs 2 --hidden 16 --layers 1 --batch-size 32 --validate-every 5 "
+         "--validation-scenarios 2 --torch-threads 1")
+
+
+def grid(out, *extra, wait=True):
+    cmd = [sys.executable, "-m", "atcsim.experiments", "--profile", "tiny", "--ray",
+           "--out", str(out), "--only", ONLY, "--train-arg", TRAIN, *extra]
+    if not wait:
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+
+
+def episodes(run_dir: pathlib.Path) -> list:
+    with open(run_dir / "train.csv") as f:
+        return [int(line.split(",")[0]) for line in f.readlines()[1:]]
+
+
+def test_a_grid_runs_as_tune_trials_and_a_finished_one_is_kept(tmp_path):
+    run = grid(tmp_path)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    run_dir = tmp_path / ONLY
+    assert json.loads((run_dir / "eval.json").read_text())[0]["num_aircraft"] == 10
+    assert ONLY in (tmp_path / "results.md").read_text()
+    trained = episodes(run_dir)
+    assert trained[:3] == [1, 2, 3]  # two envs may end the last two episodes in one step
+    again = grid(tmp_path)
+    assert again.returncode == 0 and "resuming the grid" in again.stdout
+    assert episodes(run_dir) == trained  # nothing trained again
+    assert not (run_dir / "resumes.jsonl").exists()
+
+
+def test_an_interrupted_grid_resumes_from_its_checkpoint(tmp_path):
+    longer = ["--train-arg", "--episodes 30 --checkpoint-every 5"]
+    driver = grid(tmp_path, *longer, wait=False)
+    storage = tmp_path / "tune"
+    deadline = time.monotonic() + 300
+    while not list(storage.glob("*/checkpoint_*/train.csv")):
+        assert driver.poll() is None, driver.stdout.read()[-3000:]
+        assert time.monotonic() < deadline, "no checkpoint within 300 s"
+        time.sleep(0.5)
+    driver.send_signal(signal.SIGINT)  # as Ctrl-C: Tune saves the experiment and stops
+    driver.wait(timeout=120)
+    assert not (tmp_path / ONLY / "eval.json").exists()
+    run = grid(tmp_path, *longer)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    run_dir = tmp_path / ONLY
+    resumed = [json.loads(line) for line in (run_dir / "resumes.jsonl").read_text().splitlines()]
+    assert len(resumed) == 1 and resumed[0]["from_episode"] >= 5
+    played = episodes(run_dir)
+    assert played == list(range(1, len(played) + 1)) and len(played) >= 30  # continued
+    assert (run_dir / "eval.json").exists()
