@@ -44,11 +44,12 @@ log "C++ tests under ASan + UBSan"
 ctest --test-dir "$asan_dir" --output-on-failure --no-tests=error -j "$(nproc)"
 fail_on_reports "C++ tests under ASan + UBSan"
 log "Python and integration tests against an ASan + UBSan atcsim-server"
-# The benchmark scripts' tests check the scripts' accounting, not the server: they run once, in
-# scripts/test.sh.
+# The benchmark scripts' tests check the scripts' accounting, not the server, and the Ray Tune
+# grid's check Tune's trials and resumes: they run once, in scripts/test.sh.
 ATCSIM_BUILD_DIR="$asan_dir" ATCSIM_SERVER="$asan_dir/atcsim-server" \
   "$VENV/bin/python" -m pytest -q -rs "$ROOT/tests/python" \
-  --ignore "$ROOT/tests/python/test_client_bench.py" --ignore "$ROOT/tests/python/test_core_bench.py"
+  --ignore "$ROOT/tests/python/test_client_bench.py" --ignore "$ROOT/tests/python/test_core_bench.py" \
+  --ignore "$ROOT/tests/python/test_tune_grid.py"
 fail_on_reports "pytest against the ASan + UBSan server"
 
 tsan_dir="$BUILD_DIR-tsan"

@@ -36,16 +36,18 @@ def _trial(config: Dict) -> None:
     run = Run(**config["run"])
     run_dir = os.path.join(tune.get_context().get_trial_dir(), run.name)
     checkpoint = tune.get_checkpoint()
+    episodes = 0
     if checkpoint is not None:  # resumed: the run directory as it was at its last checkpoint
         with checkpoint.as_directory() as saved:
             shutil.copytree(saved, run_dir, dirs_exist_ok=True)
         with open(os.path.join(run_dir, "train.csv")) as f:
             episodes = sum(1 for _ in f) - 1
-        with open(os.path.join(run_dir, "resumes.jsonl"), "a") as f:
-            f.write(json.dumps({"node": ray.get_runtime_context().get_node_id(),
-                                "from_episode": episodes}) + "\n")
     if os.path.exists(os.path.join(run_dir, "eval.json")):
         return  # finished before the grid stopped
+    os.makedirs(run_dir, exist_ok=True)
+    with open(os.path.join(run_dir, "starts.jsonl"), "a") as f:  # where and from what episode
+        f.write(json.dumps({"node": ray.get_runtime_context().get_node_id(),
+                            "from_episode": episodes}) + "\n")
     last: Dict = {}
 
     def report(event: str, row: Dict) -> None:

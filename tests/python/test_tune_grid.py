@@ -29,6 +29,11 @@ def episodes(run_dir: pathlib.Path) -> list:
         return [int(line.split(",")[0]) for line in f.readlines()[1:]]
 
 
+def starts(run_dir: pathlib.Path) -> list:
+    """Each start of the run's trial: its node and the episode it started from."""
+    return [json.loads(line) for line in (run_dir / "starts.jsonl").read_text().splitlines()]
+
+
 def test_a_grid_runs_as_tune_trials_and_a_finished_one_is_kept(tmp_path):
     run = grid(tmp_path)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
@@ -40,7 +45,7 @@ def test_a_grid_runs_as_tune_trials_and_a_finished_one_is_kept(tmp_path):
     again = grid(tmp_path)
     assert again.returncode == 0 and "resuming the grid" in again.stdout
     assert episodes(run_dir) == trained  # nothing trained again
-    assert not (run_dir / "resumes.jsonl").exists()
+    assert len(starts(run_dir)) == 1
 
 
 def test_an_interrupted_grid_resumes_from_its_checkpoint(tmp_path):
@@ -58,8 +63,28 @@ def test_an_interrupted_grid_resumes_from_its_checkpoint(tmp_path):
     run = grid(tmp_path, *longer)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     run_dir = tmp_path / ONLY
-    resumed = [json.loads(line) for line in (run_dir / "resumes.jsonl").read_text().splitlines()]
-    assert len(resumed) == 1 and resumed[0]["from_episode"] >= 5
+    first, resumed = starts(run_dir)
+    assert first["from_episode"] == 0 and resumed["from_episode"] >= 5
     played = episodes(run_dir)
     assert played == list(range(1, len(played) + 1)) and len(played) >= 30  # continued
     assert (run_dir / "eval.json").exists()
+
+
+def test_trials_spread_over_the_nodes_of_a_cluster(tmp_path):
+    """Ray's own multi-node test cluster: two nodes of one CPU each, so the grid's two trials
+    (one CPU each) run one on each node, each with the server it started there."""
+    from ray.cluster_utils import Cluster
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        cmd = [sys.executable, "-m", "atcsim.experiments", "--profile", "tiny", "--ray",
+               cluster.address, "--out", str(tmp_path), "--only",
+               "SA_individual_N2_M10,SA_global_N2_M10", "--train-arg", TRAIN]
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+        nodes = {starts(tmp_path / name)[0]["node"]
+                 for name in ("SA_individual_N2_M10", "SA_global_N2_M10")}
+        assert len(nodes) == 2
+    finally:
+        cluster.shutdown()
