@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 from dataclasses import asdict
 from typing import Dict, List, Optional
 
@@ -71,12 +72,27 @@ def _trial(config: Dict) -> None:
                 checkpoint=tune.Checkpoint.from_directory(run_dir))
 
 
+def _check_reachable(address: Optional[str], timeout_s: float = 10.0) -> None:
+    """Stops with one message if a host:port address does not accept a connection: ray.init
+    itself would retry for minutes."""
+    if address is None or address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise SystemExit(f"--ray {address}: expected host:port (e.g. 10.0.0.1:6379) or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise SystemExit(f"cannot reach the Ray cluster at {address}: {e}") from None
+
+
 def run_grid_on_ray(runs: List[Run], profile: Dict, out_dir: str, address: Optional[str],
                     extra: List[str], log=print) -> None:
     """Runs (or resumes) the grid as Tune trials; copies each finished run to out_dir/NAME."""
     out_dir = os.path.abspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     if not ray.is_initialized():
+        _check_reachable(address)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, ValueError, RuntimeError) as e:

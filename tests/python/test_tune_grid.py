@@ -88,3 +88,12 @@ def test_trials_spread_over_the_nodes_of_a_cluster(tmp_path):
         assert len(nodes) == 2
     finally:
         cluster.shutdown()
+
+
+def test_an_unreachable_ray_address_is_named_at_once(tmp_path):
+    t0 = time.monotonic()
+    run = grid(tmp_path, "--ray", "127.0.0.1:1")
+    assert run.returncode != 0
+    assert "cannot reach the Ray cluster at 127.0.0.1:1" in run.stderr
+    assert time.monotonic() - t0 < 60
+    assert not (tmp_path / "tune").exists()
