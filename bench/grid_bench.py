@@ -28,7 +28,10 @@ TRAIN = "--num-envs 4 --hidden 64 --layers 2 --validate-every 10 --validation-sc
 def one_grid(mode: str, names, episodes: int, out: pathlib.Path) -> dict:
     cmd = [sys.executable, "-m", "atcsim.experiments", "--profile", "tiny", "--out", str(out),
            "--only", ",".join(names), "--train-arg", f"{TRAIN} --episodes {episodes}"]
-    cmd += ["--ray"] if mode == "ray" else ["--parallel", str(len(names))]
+    if mode == "pool":
+        cmd += ["--parallel", str(len(names))]
+    else:
+        cmd += ["--ray", "--ray-server", "node" if mode == "ray, node server" else "private"]
     t0 = time.perf_counter()
     run = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -46,14 +49,14 @@ def main():
     p.add_argument("--episodes", type=int, default=40)
     a = p.parse_args()
     runs = [r for r in grid() if r.env == "SA" and r.termination == "individual"]
-    print(f"{'trials':>6} {'mode':>13} {'wall s':>8} {'trials/h':>9} {'env steps/s':>12}")
+    print(f"{'trials':>6} {'mode':>21} {'wall s':>8} {'trials/h':>9} {'env steps/s':>12}")
     for k in (int(x) for x in a.trials.split(",")):
         names = [r.name for r in runs[:k]]
-        for mode in ("process pool", "ray"):
+        for mode in ("process pool", "ray, private servers", "ray, node server"):
             with tempfile.TemporaryDirectory() as tmp:
-                r = one_grid("ray" if mode == "ray" else "pool", names, a.episodes,
+                r = one_grid("pool" if mode == "process pool" else mode, names, a.episodes,
                              pathlib.Path(tmp))
-            print(f"{k:>6} {mode:>13} {r['wall_s']:8.1f} {r['trials_per_hour']:9.1f} "
+            print(f"{k:>6} {mode:>21} {r['wall_s']:8.1f} {r['trials_per_hour']:9.1f} "
                   f"{r['env_steps_per_s']:12.0f}", flush=True)
 
 

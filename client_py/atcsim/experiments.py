@@ -172,6 +172,9 @@ def main(argv=None) -> int:
     p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                    help="run the grid as Ray Tune trials, on a local Ray (no ADDRESS) or the "
                         "cluster at ADDRESS (host:port, or auto); needs the rllib extra")
+    p.add_argument("--ray-server", choices=["private", "node"], default="private",
+                   help="with --ray: a private server per trial, or one per node shared by its "
+                        "trials (a Ray actor)")
     a = p.parse_args(argv)
     profile = dict(PROFILES[a.profile])
     if a.max_minutes is not None:
@@ -183,7 +186,8 @@ def main(argv=None) -> int:
     extra = [x for arg in a.train_arg for x in arg.split()]
     if a.ray is not None:
         from atcsim.tune_grid import run_grid_on_ray
-        run_grid_on_ray(runs, profile, a.out, None if a.ray == "local" else a.ray, extra)
+        run_grid_on_ray(runs, profile, a.out, None if a.ray == "local" else a.ray, extra,
+                        server=a.ray_server)
         return _write_table(collect_results(runs, a.out), a.out, a.profile)
     server: Optional[object] = None
     if a.endpoints:

@@ -29,6 +29,41 @@ EXPERIMENT = "tune"
 TRIAL_RESOURCES = {"cpu": 1}
 
 
+_NAMESPACE = "atcsim"
+_NODE_SERVER_PREFIX = "atcsim-server-"
+
+
+@ray.remote(num_cpus=0)
+class NodeServer:
+    """One atcsim-server for every trial on its node (``--ray-server node``), on a local socket:
+    the trials are on the same machine, and so can also use shared memory."""
+
+    def __init__(self, threads: int):
+        import atcsim
+        self.server = atcsim.LocalServer(threads=threads)
+
+    def endpoint(self) -> str:
+        return self.server.endpoint
+
+
+def _node_server_endpoint(threads: int) -> str:
+    """The endpoint of this node's server, started by the first trial on the node that asks."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+    node = ray.get_runtime_context().get_node_id()
+    # Detached: it outlives the trial that started it; the driver stops it when the grid ends.
+    actor = NodeServer.options(
+        name=f"{_NODE_SERVER_PREFIX}{node}", namespace=_NAMESPACE, get_if_exists=True,
+        lifetime="detached",
+        scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=False)).remote(threads)
+    return ray.get(actor.endpoint.remote())
+
+
+def _stop_node_servers() -> None:
+    for entry in ray.util.list_named_actors(all_namespaces=True):
+        if entry["namespace"] == _NAMESPACE and entry["name"].startswith(_NODE_SERVER_PREFIX):
+            ray.kill(ray.get_actor(entry["name"], namespace=_NAMESPACE))
+
+
 def _trial(config: Dict) -> None:
     """One run of the grid as a Tune function trainable."""
     from atcsim.learn.trainer import Trainer
@@ -46,9 +81,12 @@ def _trial(config: Dict) -> None:
     if os.path.exists(os.path.join(run_dir, "eval.json")):
         return  # finished before the grid stopped
     os.makedirs(run_dir, exist_ok=True)
+    endpoint = None  # a private server, started and stopped by the Trainer
+    if config.get("server") == "node":
+        endpoint = _node_server_endpoint(threads=2)
     with open(os.path.join(run_dir, "starts.jsonl"), "a") as f:  # where and from what episode
         f.write(json.dumps({"node": ray.get_runtime_context().get_node_id(),
-                            "from_episode": episodes}) + "\n")
+                            "server": endpoint or "private", "from_episode": episodes}) + "\n")
     last: Dict = {}
 
     def report(event: str, row: Dict) -> None:
@@ -61,13 +99,13 @@ def _trial(config: Dict) -> None:
 
     args = build_parser().parse_args(train_args(run, config["profile"], run_dir,
                                                 config["extra"]))
-    trainer = Trainer(config_from_args(args), run_dir, endpoint=None, resume=True,
+    trainer = Trainer(config_from_args(args), run_dir, endpoint=endpoint, resume=True,
                       progress=False, on_event=report)
     try:
         trainer.run()
     finally:
         trainer.close()
-    table = evaluate_run(run, run_dir, config["profile"], endpoint=None)
+    table = evaluate_run(run, run_dir, config["profile"], endpoint=endpoint)
     tune.report({**last, "evaluated": 1, "intrusions_test": table[0]["model"]["intrusions"]},
                 checkpoint=tune.Checkpoint.from_directory(run_dir))
 
@@ -87,7 +125,7 @@ def _check_reachable(address: Optional[str], timeout_s: float = 10.0) -> None:
 
 
 def run_grid_on_ray(runs: List[Run], profile: Dict, out_dir: str, address: Optional[str],
-                    extra: List[str], log=print) -> None:
+                    extra: List[str], server: str = "private", log=print) -> None:
     """Runs (or resumes) the grid as Tune trials; copies each finished run to out_dir/NAME."""
     out_dir = os.path.abspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
@@ -104,11 +142,15 @@ def run_grid_on_ray(runs: List[Run], profile: Dict, out_dir: str, address: Optio
         tuner = tune.Tuner.restore(path, trainable, resume_unfinished=True, resume_errored=True)
     else:
         space = {"run": tune.grid_search([asdict(r) for r in runs]), "profile": profile,
-                 "extra": extra}
+                 "extra": extra, "server": server}
         tuner = tune.Tuner(trainable, param_space=space, run_config=tune.RunConfig(
             name=EXPERIMENT, storage_path=out_dir, verbose=0,
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1)))
-    for result in tuner.fit():
+    try:
+        results = tuner.fit()
+    finally:
+        _stop_node_servers()
+    for result in results:
         if result.error is not None:
             log(f"a trial failed: {result.error}")
             continue

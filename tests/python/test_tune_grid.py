@@ -72,20 +72,22 @@ def test_an_interrupted_grid_resumes_from_its_checkpoint(tmp_path):
 
 def test_trials_spread_over_the_nodes_of_a_cluster(tmp_path):
     """Ray's own multi-node test cluster: two nodes of one CPU each, so the grid's two trials
-    (one CPU each) run one on each node, each with the server it started there."""
+    (one CPU each) run one on each node, each with its node's server (--ray-server node)."""
     from ray.cluster_utils import Cluster
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     try:
         cluster.add_node(num_cpus=1)
         cluster.wait_for_nodes()
         cmd = [sys.executable, "-m", "atcsim.experiments", "--profile", "tiny", "--ray",
-               cluster.address, "--out", str(tmp_path), "--only",
+               cluster.address, "--ray-server", "node", "--out", str(tmp_path), "--only",
                "SA_individual_N2_M10,SA_global_N2_M10", "--train-arg", TRAIN]
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-        nodes = {starts(tmp_path / name)[0]["node"]
-                 for name in ("SA_individual_N2_M10", "SA_global_N2_M10")}
-        assert len(nodes) == 2
+        first = [starts(tmp_path / name)[0]
+                 for name in ("SA_individual_N2_M10", "SA_global_N2_M10")]
+        assert len({s["node"] for s in first}) == 2
+        assert len({s["server"] for s in first}) == 2  # each its own node's
+        assert all(s["server"].startswith("ipc://") for s in first)
     finally:
         cluster.shutdown()
 
