@@ -106,7 +106,9 @@ def _trial(config: Dict) -> None:
     finally:
         trainer.close()
     table = evaluate_run(run, run_dir, config["profile"], endpoint=endpoint)
-    tune.report({**last, "evaluated": 1, "intrusions_test": table[0]["model"]["intrusions"]},
+    test = {f"test_intrusions_M{row['num_aircraft']}": row["model"]["intrusions"]
+            for row in table}
+    tune.report({**last, **test, "evaluated": 1},
                 checkpoint=tune.Checkpoint.from_directory(run_dir))
 
 
