@@ -174,4 +174,3 @@ class AtcsimParallelEnv(ParallelEnv):
             self.close()
         except Exception:
             pass
-
