@@ -106,7 +106,6 @@ message(STATUS "atcsim: x86-64 level ${ATCSIM_X86_LEVEL_USED} (ATCSIM_X86_LEVEL=
 
 find_package(Threads REQUIRED)
 
-
 # core: simulation, no I/O.
 add_library(atcsim_core
   server/core/scenario.cc
