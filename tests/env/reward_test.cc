@@ -14,6 +14,18 @@ using testing::MakeEnv;
 // Two aircraft on parallel northbound tracks 4 NM apart: one intrusion per sub-step.
 Scenario ParallelIntruders() { return Crafted({{30, 30, 30, 120, 450}, {34, 30, 34, 120, 450}}); }
 
+// A two-aircraft env of the named kind, one neighbour observed, each agent with its own reward.
+std::unique_ptr<Env> TwoWithOwnRewards(const std::string& name) {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig(name, &c).ok());
+  c.scenario.num_aircraft = 2;
+  c.num_neighbours = 1;
+  c.reward.individual = 1;
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  return env;
+}
+
 TEST_CASE("Intrusion term: -1 per intrusion per sub-step") {
   auto env = MakeEnv("SA", 2, 1);
   OwnedBuffers b(env->spec());
@@ -128,13 +140,7 @@ TEST_CASE("RE reward with drift: each aircraft's term falls with its drift") {
 }
 
 TEST_CASE("RE with the individual reward: each agent's own term falls with its own drift") {
-  EnvConfig c;
-  REQUIRE(MakeEnvConfig("RE", &c).ok());
-  c.scenario.num_aircraft = 2;
-  c.num_neighbours = 1;
-  c.reward.individual = 1;
-  std::unique_ptr<Env> env;
-  REQUIRE(Env::Create(c, &env).ok());
+  auto env = TwoWithOwnRewards("RE");
   OwnedBuffers b(env->spec());
   REQUIRE(env->ResetToScenario(ParallelIntruders(), b.view()).ok());
   const float turns[] = {1.0f, -0.5f};  // 22.5 and -11.25 degrees off the exit bearing
@@ -207,13 +213,7 @@ TEST_CASE("Individual reward: each agent its own terms, the shared terms unchang
 }
 
 TEST_CASE("Individual reward: an agent that left gets no drift, a departed one nothing") {
-  EnvConfig c;
-  REQUIRE(MakeEnvConfig("PA", &c).ok());
-  c.scenario.num_aircraft = 2;
-  c.num_neighbours = 1;
-  c.reward.individual = 1;
-  std::unique_ptr<Env> env;
-  REQUIRE(Env::Create(c, &env).ok());
+  auto env = TwoWithOwnRewards("PA");
   OwnedBuffers b(env->spec());
   // Aircraft 0 is 5.5 NM from its exit (radius 5): it leaves in the first step.
   REQUIRE(env->ResetToScenario(Crafted({{30, 30, 30, 35.5, 450}, {80, 30, 80, 120, 450}}), b.view())
