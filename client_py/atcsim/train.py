@@ -44,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
     p.add_argument("--no-checkpoint-replay", action="store_true")
     p.add_argument("--torch-threads", type=int, default=d.torch_threads)
-    for name in ("hidden", "layers", "batch_size", "buffer_size", "random_steps", "update_every"):
+    for name in ("hidden", "layers", "batch_size", "buffer_size", "random_steps", "update_every",
+                 "n_step"):
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(s, name))
     p.add_argument("--demo-policy", default=d.demo_policy,
                    help="server-side policy that plays the first --demo-episodes, e.g. mvp")
@@ -70,7 +71,7 @@ def config_from_args(a) -> TrainConfig:
                     batch_size=a.batch_size, buffer_size=a.buffer_size,
                     random_steps=a.random_steps, update_every=a.update_every,
                     init_alpha=a.init_alpha, target_entropy_scale=a.target_entropy_scale,
-                    bc_weight=a.bc_weight)
+                    bc_weight=a.bc_weight, n_step=a.n_step)
     return TrainConfig(env=a.env, num_aircraft=a.aircraft, num_neighbours=a.neighbours,
                        termination=a.termination, params=parse_params(a.param),
                        episodes=a.episodes, max_minutes=a.max_minutes, num_envs=a.num_envs,

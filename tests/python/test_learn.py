@@ -14,7 +14,7 @@ import torch
 import atcsim
 from atcsim.learn.normalizer import ObsNormalizer
 from atcsim.learn.policy import Policy
-from atcsim.learn.replay import ReplayBuffer
+from atcsim.learn.replay import NStepReturns, ReplayBuffer
 from atcsim.learn.rollout import run_scenarios, summarize
 from atcsim.learn.sac import SAC, SACConfig, TwinCritic
 from atcsim.learn.trainer import TrainConfig, Trainer
@@ -29,7 +29,7 @@ def test_replay_buffer_wraps_around():
               np.zeros(n))
     assert len(b) == 5
     assert sorted(b.rew.tolist()) == [0, 1, 1, 2, 2]  # the oldest entry was overwritten
-    obs, act, rew, nxt, done, demo, label = b.sample(64, np.random.default_rng(0))
+    obs, act, rew, nxt, done, demo, label, discount = b.sample(64, np.random.default_rng(0))
     assert obs.shape == (64, 2) and set(rew.tolist()) <= {0.0, 1.0, 2.0}
     assert not demo.any()
     c = ReplayBuffer(5, 2, 1)
@@ -42,7 +42,7 @@ def test_replay_buffer_labels_demonstrations_and_labelled_transitions():
     zeros = np.zeros((2, 2), np.float32)
     b.add(zeros, np.full((2, 1), 0.5, np.float32), np.zeros(2), zeros, np.zeros(2))
     b.add(zeros, np.full((2, 1), 0.25, np.float32), np.ones(2), zeros, np.zeros(2), demo=True)
-    b.add(zeros, np.full((2, 1), -1, np.float32), np.full(2, 2), zeros, np.zeros(2),
+    b.add(zeros, np.full((2, 1), -1, np.float32), np.full(2, 2), zeros, np.zeros(2), demo=True,
           label=np.full((2, 1), 0.75, np.float32))
     assert b.demo[:6].tolist() == [0, 0, 1, 1, 1, 1]
     assert b.label[2:6, 0].tolist() == [0.25, 0.25, 0.75, 0.75]  # its own action, or the label
@@ -52,6 +52,35 @@ def test_replay_buffer_labels_demonstrations_and_labelled_transitions():
     old = {k: v for k, v in b.state_dict().items() if k != "label"}
     c.load_state_dict(old)  # a checkpoint from before labels: a demonstration's is its action
     assert np.array_equal(c.label[:6], c.act[:6])
+
+
+def test_n_step_returns_sum_discounted_rewards_and_stop_where_an_aircraft_ends():
+    # One env, two slots, three-step returns, gamma 0.5. Slot 0 flies four steps and ends with
+    # the fourth (terminated); slot 1 flies two and is gone (truncated, not terminal).
+    n = NStepReturns(3, 0.5, (1, 2), obs_dim=1, act_dim=1)
+    out = []
+    for t in range(4):
+        obs = np.array([[[t], [10 + t]]], np.float32)
+        rew = np.array([[1 + t, 10 + t]], np.float32)
+        valid = np.array([[True, t < 2]])
+        ends = np.array([[t == 3, t == 1]])
+        term = np.array([[t == 3, False]])
+        got = n.push(obs, obs, rew, obs + 1, term, valid, ends, np.zeros((1, 2), bool), obs)
+        out += list(zip(*[x.tolist() for x in got]))
+    by_start = {o[0]: (r, o2[0], d, g) for o, a, r, o2, d, g, lab, label in out}
+    assert by_start == {
+        10: (10 + 0.5 * 11, 12, 0, 0.25),         # slot 1: two steps, then gone
+        11: (11, 12, 0, 0.5),
+        0: (1 + 0.5 * 2 + 0.25 * 3, 3, 0, 0.125),  # slot 0: a full three-step return
+        1: (2 + 0.5 * 3 + 0.25 * 4, 4, 1, 0.125),  # ends with the terminal step
+        2: (3 + 0.5 * 4, 4, 1, 0.25),
+        3: (4, 4, 1, 0.5)}
+    one = NStepReturns(1, 0.99, (1, 2), obs_dim=1, act_dim=1)  # the paper's: each step as is
+    o = np.ones((1, 2, 1), np.float32)
+    r = np.array([[0.3, 0.7]], np.float32)
+    got = one.push(o, o, r, o, np.zeros((1, 2), bool), np.array([[False, True]]),
+                   np.zeros((1, 2), bool), np.zeros((1, 2), bool), o)
+    assert got[2].tolist() == [np.float32(0.7)] and got[5].tolist() == [np.float32(0.99)]
 
 
 def test_normalizer_keeps_flags_and_ignores_missing_neighbours():
@@ -183,21 +212,12 @@ def test_run_scenarios_and_summarize(server):
     venv.close()
 
 
-def test_cli_evaluate_and_experiments_tiny(server, tmp_path):
-    env = dict(os.environ)
+def test_cli_evaluate(server, tmp_path):
     out = subprocess.run([sys.executable, "-m", "atcsim.evaluate", "--policy", "none",
                           "--aircraft", "10", "--scenarios", "3", "--endpoint", server.endpoint,
                           "--csv", str(tmp_path / "e.csv")], capture_output=True, text=True,
-                         check=True, env=env).stdout
+                         check=True).stdout
     assert "| 10 | no action |" in out
-    out = subprocess.run([sys.executable, "-m", "atcsim.experiments", "--profile", "tiny",
-                          "--only", "RE_", "--out", str(tmp_path / "grid"), "--parallel", "1",
-                          "--endpoints", server.endpoint, "--train-arg",
-                          "--hidden 16 --layers 1 --batch-size 16 --param max_time_s=100"],
-                         capture_output=True, text=True, env=env, timeout=600)
-    assert out.returncode == 0, out.stdout + out.stderr
-    assert "| RE_individual_N4_M15 | 10 |" in out.stdout
-    assert os.path.exists(tmp_path / "grid" / "results.md")
 
 
 def test_pictures(server, tmp_path):

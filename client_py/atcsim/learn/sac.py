@@ -19,6 +19,7 @@ class SACConfig:
     lr: float = 5e-4             # AdamW, actor, critics and temperature
     gamma: float = 0.99
     tau: float = 0.005           # soft target update
+    n_step: int = 1              # rewards summed over this many steps before bootstrapping
     batch_size: int = 256
     buffer_size: int = 1_000_000
     random_steps: int = 100      # env steps with uniform random actions before the policy acts
@@ -146,20 +147,22 @@ class SAC:
         self.optimizer.step()
         return loss.item()
 
-    def update(self, obs, act, rew, next_obs, done, demo=None, label=None,
+    def update(self, obs, act, rew, next_obs, done, demo=None, label=None, discount=None,
                learn_actor: bool = True) -> Dict[str, float]:
         """One gradient step on a mini-batch; returns the losses. ``demo`` (1 for a transition
         with a demonstrator's action, else 0) selects where the behaviour-cloning term applies,
-        toward ``label`` (default: the transition's own action). Without learn_actor only the
-        critics learn (the actor and temperature stay)."""
+        toward ``label`` (default: the transition's own action). ``discount`` is each
+        transition's γ^k (default γ: one-step returns). Without learn_actor only the critics
+        learn (the actor and temperature stay)."""
         obs, act, next_obs = (torch.as_tensor(x) for x in (obs, act, next_obs))
         rew, done = torch.as_tensor(rew), torch.as_tensor(done)
+        discount = self.config.gamma if discount is None else torch.as_tensor(discount)
         alpha = self.log_alpha.exp().detach()
         c = self.config
         with torch.no_grad():
             next_act, next_logp = self.actor(next_obs)
             q_next = self.critic_target(torch.cat([next_obs, next_act], -1)).amin(0)
-            target = rew + c.gamma * (1 - done) * (q_next - alpha * next_logp)
+            target = rew + discount * (1 - done) * (q_next - alpha * next_logp)
         critic_loss = (self.critic(torch.cat([obs, act], -1)) - target).square().mean(1).sum()
         if not learn_actor:
             self.optimizer.zero_grad(set_to_none=True)

@@ -17,7 +17,7 @@ import torch
 import atcsim
 from atcsim.learn.normalizer import ObsNormalizer
 from atcsim.learn.policy import Policy
-from atcsim.learn.replay import ReplayBuffer
+from atcsim.learn.replay import NStepReturns, ReplayBuffer
 from atcsim.learn.rollout import run_scenarios, summarize
 from atcsim.learn.sac import SAC, SACConfig
 
@@ -218,7 +218,9 @@ class Trainer:
         spec = venv.spec
         rng = np.random.default_rng(c.seed)
         sac = SAC(spec.obs_dim, spec.action_dim, c.sac, seed=c.seed)
-        buffer = ReplayBuffer(c.sac.buffer_size, spec.obs_dim, spec.action_dim)
+        buffer = ReplayBuffer(c.sac.buffer_size, spec.obs_dim, spec.action_dim, c.sac.gamma)
+        returns = NStepReturns(c.sac.n_step, c.sac.gamma, (c.num_envs, spec.num_agents),
+                               spec.obs_dim, spec.action_dim)
         state = {"episodes": 0, "env_steps": 0, "next_train": c.seed * 1_000_003 % (1 << 31),
                  "learning_from_step": None,  # env steps when the demonstrations ended
                  "wall_s": 0.0, "best": [], "timing": {"step": 0.0, "update": 0.0, "act": 0.0,
@@ -298,11 +300,13 @@ class Trainer:
                 t2 = time.perf_counter()
                 timing["act"] += t1 - t0
                 timing["step"] += t2 - t1
-                m = info["active"]
                 # Truncation is not terminal: the learner bootstraps through it.
-                buffer.add(norm[m], actions[m], rew[m], normalizer(next_obs)[m],
-                           term[m].astype(np.float32), demo=demonstrating,
-                           label=None if labels is None else labels[m])
+                ends = term | trunc | ~info["present"]
+                labelled = np.full(ends.shape, demonstrating or labels is not None)
+                o, a, r, o2, d, discount, labelled, label = returns.push(
+                    norm, actions, rew, normalizer(next_obs), term, info["active"], ends,
+                    labelled, actions if labels is None else labels)
+                buffer.add(o, a, r, o2, d, demo=labelled, label=label, discount=discount)
                 state["env_steps"] += c.num_envs
                 t3 = time.perf_counter()
                 learned = state["env_steps"] - (state["learning_from_step"] or 0)
