@@ -1,6 +1,7 @@
 """The experiment grid's throughput as runs are added: Ray Tune trials (python -m
-atcsim.experiments --ray, a local Ray) beside the project's process pool (--parallel K), in one
-run of this script, on the same machine and the same short runs.
+atcsim.experiments, a local Ray) each with its private server, beside the same trials sharing
+one server per node (--ray-server node), in one run of this script, on the same machine and the
+same short runs.
 
 For each K in --trials, a grid of K runs (SA, individual termination, the first K (N, M) of the
 grid) is trained for --episodes episodes each with a small network, in each mode in turn, and
@@ -28,10 +29,7 @@ TRAIN = "--num-envs 4 --hidden 64 --layers 2 --validate-every 10 --validation-sc
 def one_grid(mode: str, names, episodes: int, out: pathlib.Path) -> dict:
     cmd = [sys.executable, "-m", "atcsim.experiments", "--profile", "tiny", "--out", str(out),
            "--only", ",".join(names), "--train-arg", f"{TRAIN} --episodes {episodes}"]
-    if mode == "pool":
-        cmd += ["--parallel", str(len(names))]
-    else:
-        cmd += ["--ray", "--ray-server", "node" if mode == "ray, node server" else "private"]
+    cmd += ["--ray-server", "node" if mode == "ray, node server" else "private"]
     t0 = time.perf_counter()
     run = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -52,10 +50,9 @@ def main():
     print(f"{'trials':>6} {'mode':>21} {'wall s':>8} {'trials/h':>9} {'env steps/s':>12}")
     for k in (int(x) for x in a.trials.split(",")):
         names = [r.name for r in runs[:k]]
-        for mode in ("process pool", "ray, private servers", "ray, node server"):
+        for mode in ("ray, private servers", "ray, node server"):
             with tempfile.TemporaryDirectory() as tmp:
-                r = one_grid("pool" if mode == "process pool" else mode, names, a.episodes,
-                             pathlib.Path(tmp))
+                r = one_grid(mode, names, a.episodes, pathlib.Path(tmp))
             print(f"{k:>6} {mode:>21} {r['wall_s']:8.1f} {r['trials_per_hour']:9.1f} "
                   f"{r['env_steps_per_s']:12.0f}", flush=True)
 

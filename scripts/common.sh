@@ -61,7 +61,7 @@ pip_install() {
 
 # setup_python [EXTRAS]: the package with the given extras (default: all of them, for the tests).
 setup_python() {
-  local extras="${1:-test,learn,sb3,rllib}"
+  local extras="${1:-test,learn,grid,sb3,rllib}"
   log "Python environment in $VENV: the package with [$extras]"
   if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"

@@ -3,12 +3,13 @@
 SA for both termination modes and every (N, M), N in {2, 4, 8, 12}, M in {10, 15, 20}, M > N
 (22 runs), plus PA, PL5, PL20 and RE at N = 4, M = 15 with individual termination; then the
 test evaluation of each run's best model (N = 12 models on M = 15 and 20 only), and one results
-table. Learners run as separate processes, several at once, against one or more servers; a
-rerun resumes where it stopped (finished runs are skipped, unfinished ones resume from their
-checkpoint).
+table. Each run is a Ray Tune trial (atcsim.tune_grid) on a local Ray, or on the cluster at
+--ray ADDRESS; each trial reaches a private server of its own, its node's server, or one of
+--endpoints. A rerun resumes where it stopped (finished runs stay, unfinished ones resume from
+their checkpoint).
 
     python -m atcsim.experiments --profile short --out runs/grid --parallel 2
-    python -m atcsim.experiments --profile paper --endpoints tcp://gpu1:5555,tcp://gpu2:5555
+    python -m atcsim.experiments --profile paper --ray auto --endpoints tcp://a:5555,tcp://b:5555
 """
 
 from __future__ import annotations
@@ -16,9 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from typing import Dict, List, Optional
 
@@ -64,11 +63,6 @@ def train_args(run: Run, profile: Dict, out: str, extra: List[str]) -> List[str]
             "--no-progress", *extra]
 
 
-def _train_cmd(run: Run, profile: Dict, out: str, endpoint: str, extra: List[str]) -> List[str]:
-    return [sys.executable, "-m", "atcsim.train", "--endpoint", endpoint,
-            *train_args(run, profile, out, extra)]
-
-
 def best_model(run_dir: str) -> str:
     """The best validated model of a run, or its final one."""
     index = os.path.join(run_dir, "best", "index.json")
@@ -90,46 +84,6 @@ def evaluate_run(run: Run, run_dir: str, profile: Dict, endpoint: Optional[str])
     with open(os.path.join(run_dir, "eval.json"), "w") as f:
         json.dump(result["table"], f, indent=1)
     return result["table"]
-
-
-def run_grid(runs: List[Run], profile: Dict, out_dir: str, endpoints: List[str], parallel: int,
-             extra: List[str], log=print) -> List[Dict]:
-    """Trains and evaluates every run not finished yet; returns the results of all runs."""
-    os.makedirs(out_dir, exist_ok=True)
-    pending = [r for r in runs if not os.path.exists(os.path.join(out_dir, r.name, "eval.json"))]
-    running: List = []
-    k = 0
-    while pending or running:
-        while pending and len(running) < parallel:
-            run = pending.pop(0)
-            run_dir = os.path.join(out_dir, run.name)
-            os.makedirs(run_dir, exist_ok=True)
-            if os.path.exists(os.path.join(run_dir, "summary.json")) and \
-                    os.path.exists(os.path.join(run_dir, "trained")):
-                running.append((run, None, run_dir))
-                continue
-            endpoint = endpoints[k % len(endpoints)]
-            k += 1
-            logf = open(os.path.join(run_dir, "train.log"), "a")
-            proc = subprocess.Popen(_train_cmd(run, profile, run_dir, endpoint, extra),
-                                    stdout=logf, stderr=subprocess.STDOUT)
-            log(f"[{time.strftime('%H:%M:%S')}] training {run.name} on {endpoint}")
-            running.append((run, proc, run_dir))
-        time.sleep(0.5)
-        still = []
-        for run, proc, run_dir in running:
-            if proc is not None and proc.poll() is None:
-                still.append((run, proc, run_dir))
-                continue
-            if proc is not None and proc.returncode != 0:
-                log(f"{run.name}: training failed (exit {proc.returncode}), see "
-                    f"{run_dir}/train.log")
-                continue
-            open(os.path.join(run_dir, "trained"), "w").close()
-            evaluate_run(run, run_dir, profile, endpoints[0])
-            log(f"[{time.strftime('%H:%M:%S')}] evaluated {run.name}")
-        running = still
-    return collect_results(runs, out_dir)
 
 
 def collect_results(runs: List[Run], out_dir: str) -> List[Dict]:
@@ -162,16 +116,19 @@ def main(argv=None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--profile", choices=sorted(PROFILES), default="short")
     p.add_argument("--out", default="runs/grid")
-    p.add_argument("--parallel", type=int, default=2, help="learners at once")
+    p.add_argument("--parallel", type=int, default=None,
+                   help="trials at once on a local Ray (the CPUs it declares; default: this "
+                        "machine's); a cluster packs trials onto its own CPUs")
     p.add_argument("--endpoints", default=None,
-                   help="comma-separated servers; default: one private server")
+                   help="comma-separated servers, shared out among the trials; default: each "
+                        "trial's own private server (see --ray-server)")
     p.add_argument("--only", default=None, help="comma-separated run names or prefixes")
     p.add_argument("--max-minutes", type=float, default=None, help="override the profile")
     p.add_argument("--train-arg", action="append", default=[],
                    help="extra argument passed to atcsim.train (repeatable)")
-    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                   help="run the grid as Ray Tune trials, on a local Ray (no ADDRESS) or the "
-                        "cluster at ADDRESS (host:port, or auto); needs the rllib extra")
+    p.add_argument("--ray", nargs="?", const="local", default="local", metavar="ADDRESS",
+                   help="the Ray cluster to run on (host:port, or auto for the one this "
+                        "machine belongs to); default: a local Ray")
     p.add_argument("--ray-server", choices=["private", "node"], default="private",
                    help="with --ray: a private server per trial, or one per node shared by its "
                         "trials (a Ray actor)")
@@ -184,24 +141,20 @@ def main(argv=None) -> int:
         keys = a.only.split(",")
         runs = [r for r in runs if any(r.name.startswith(k) for k in keys)]
     extra = [x for arg in a.train_arg for x in arg.split()]
-    if a.ray is not None:
-        from atcsim.tune_grid import run_grid_on_ray
-        run_grid_on_ray(runs, profile, a.out, None if a.ray == "local" else a.ray, extra,
-                        server=a.ray_server)
-        return _write_table(collect_results(runs, a.out), a.out, a.profile)
-    server: Optional[object] = None
-    if a.endpoints:
-        endpoints = a.endpoints.split(",")
-    else:
-        import atcsim
-        server = atcsim.LocalServer(bind="tcp://127.0.0.1:0", threads=1)
-        endpoints = [server.endpoint]
+    address = None if a.ray == "local" else a.ray
+    if address is not None and a.parallel is not None:
+        p.error("--parallel sets a local Ray's CPUs; a cluster's trials use its own")
+    endpoints = a.endpoints.split(",") if a.endpoints else []
+    if endpoints and a.ray_server == "node":
+        p.error("--ray-server node starts servers; --endpoints names servers: give one")
     try:
-        results = run_grid(runs, profile, a.out, endpoints, a.parallel, extra)
-    finally:
-        if server is not None:
-            server.stop()
-    return _write_table(results, a.out, a.profile)
+        from atcsim.tune_grid import run_grid_on_ray
+    except ImportError as e:
+        raise SystemExit(f"the grid runs on Ray Tune, which is missing ({e}); "
+                         "pip install 'atcsim[grid]'") from None
+    run_grid_on_ray(runs, profile, a.out, address, extra, server=a.ray_server,
+                    endpoints=endpoints, cpus=a.parallel)
+    return _write_table(collect_results(runs, a.out), a.out, a.profile)
 
 
 def _write_table(results: List[Dict], out_dir: str, profile: str) -> int:

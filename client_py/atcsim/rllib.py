@@ -23,14 +23,16 @@ POLICY = "shared"  # the one policy every aircraft uses
 
 # Keys of env_config that say where the servers are and how to seed; the rest is the atcsim
 # config (spec.config_to_proto).
-_PLACEMENT_KEYS = ("endpoints", "endpoint", "seed", "timeout_s")
+_PLACEMENT_KEYS = ("endpoints", "endpoint", "server", "seed", "timeout_s")
 
 
 def env_creator(env_config: Mapping[str, Any]) -> ParallelPettingZooEnv:
     """One env for an RLlib env runner, from ``env_config``: the atcsim config plus, optionally,
     ``endpoints`` (servers shared out by the runner's index, so runners spread over them),
-    ``endpoint`` (one server), neither (a private server for this env), ``seed`` (default 0;
-    each runner and vector index gets its own seed sequence) and ``timeout_s``."""
+    ``endpoint`` (one server), ``server="node"`` (the server of the runner's node, one per
+    node, atcsim.node_server; the driver stops them with ``stop_node_servers()``), none of these
+    (a private server for this env), ``seed`` (default 0; each runner and vector index gets its
+    own seed sequence) and ``timeout_s``."""
     config = {k: v for k, v in dict(env_config).items() if k not in _PLACEMENT_KEYS}
     worker = getattr(env_config, "worker_index", 0)
     vector = getattr(env_config, "vector_index", 0)
@@ -40,6 +42,12 @@ def env_creator(env_config: Mapping[str, Any]) -> ParallelPettingZooEnv:
         if isinstance(endpoints, str):
             endpoints = endpoints.split(",")
         endpoint = endpoints[(max(worker, 1) - 1) % len(endpoints)]
+    elif env_config.get("server") == "node":
+        from atcsim.node_server import node_server_endpoint
+        endpoint = node_server_endpoint()
+    elif env_config.get("server") not in (None, "private"):
+        raise ValueError(f"env_config server must be 'node' or 'private', got "
+                         f"{env_config.get('server')!r}")
     seed = int(env_config.get("seed", 0)) + 1_000_003 * worker + 7919 * vector
     env = atcsim.parallel_env(config, endpoint=endpoint, seed=seed,
                               timeout_s=float(env_config.get("timeout_s", 60.0)))

@@ -1,5 +1,6 @@
 """atcsim.rllib against real servers: the env creator spreads env runners over the servers it is
-given, and RLlib's PPO and SAC train with one shared policy and two env runners."""
+given, RLlib's PPO and SAC train with one shared policy and two env runners, and on Ray's
+multi-node test cluster each node's runner uses its node's server."""
 
 import numpy as np
 import pytest
@@ -18,6 +19,35 @@ def env_steps(endpoint: str) -> int:
         return connection.call("stats", pb.StatsRequest()).env_steps
     finally:
         connection.close()
+
+
+def test_rllib_on_a_cluster_steps_each_node_s_own_server():
+    # First in the file: it connects to its own cluster, before the module's local Ray starts.
+    from ray.cluster_utils import Cluster
+
+    from atcsim.node_server import node_server_endpoints, stop_node_servers
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        ray.init(address=cluster.address, include_dashboard=False, log_to_driver=False)
+        config = rllib.ppo_config({**CONFIG, "server": "node"}).training(
+            train_batch_size=400, minibatch_size=100, num_epochs=1)
+        algo = config.build_algo()
+        try:
+            for _ in range(2):
+                result = algo.train()
+            steps = [env_steps(e) for e in node_server_endpoints().values()]
+        finally:
+            algo.stop()
+            stop_node_servers()
+        assert "policy_loss" in result["learners"][rllib.POLICY]
+        assert len(steps) == 2 and min(steps) > 0  # a server on each node, each stepped
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    with pytest.raises(ValueError, match="server must be 'node' or 'private'"):
+        rllib.env_creator(EnvContext({**CONFIG, "server": "nodes"}, worker_index=1))
 
 
 @pytest.fixture(scope="module")
