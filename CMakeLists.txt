@@ -133,8 +133,9 @@ target_link_libraries(atcsim_pool PUBLIC atcsim_env Threads::Threads)
 add_subdirectory(proto)
 
 # service: the only code that sees ZeroMQ and Protobuf.
-add_library(atcsim_service server/service/affinity.cc server/service/codec.cc server/service/log.cc
-  server/service/service.cc server/service/server.cc server/service/shared_memory.cc)
+add_library(atcsim_service server/service/affinity.cc server/service/codec.cc server/service/curve.cc
+  server/service/log.cc server/service/service.cc server/service/server.cc
+  server/service/shared_memory.cc)
 target_link_libraries(atcsim_service PUBLIC atcsim_pool atcsim_proto cppzmq)
 
 add_executable(atcsim-server server/main.cc server/tools/flags.cc)
@@ -170,7 +171,7 @@ if(ATCSIM_BUILD_TESTS)
       core/det_math_test core/rng_test core/scenario_test core/simulator_test core/status_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
       env/env_test env/floor_test env/geometric_test env/mvp_test pool/thread_pool_test pool/pool_test service/affinity_test service/codec_test service/log_test
-      service/service_test service/shared_memory_test service/server_test
+      service/service_test service/shared_memory_test service/server_test service/curve_test
       tools/flags_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)

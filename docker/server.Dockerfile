@@ -19,6 +19,9 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/build/atcsim-server /usr/local/bin/atcsim-server
 EXPOSE 5555
-# Inside a container the server must listen beyond loopback to be reachable from other services.
+# Inside a container the server must listen beyond loopback to be reachable from other services,
+# and so it needs CURVE keys (python -m atcsim.curve makes them): its key pair and a directory
+# of the clients' public keys, mounted at /keys (docker/compose.yaml does this).
 ENTRYPOINT ["atcsim-server"]
-CMD ["--bind", "tcp://0.0.0.0:5555", "--threads", "2"]
+CMD ["--bind", "tcp://0.0.0.0:5555", "--threads", "2", "--curve-secret", "/keys/server.key_secret", \
+     "--authorized-clients", "/keys/clients"]

@@ -1,17 +1,22 @@
 // atcsim-server: serves atcsim environments over ZeroMQ + Protobuf (proto/atcsim/v2).
 #include <malloc.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <exception>
 #include <iostream>
 #include <limits>
 #include <memory>
+#include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "server/service/affinity.h"
+#include "server/service/curve.h"
 #include "server/service/log.h"
 #include "server/service/server.h"
 #include "server/tools/flags.h"
@@ -67,6 +72,17 @@ int main(int argc, char** argv) {
                "average cap on log lines (a client sending bad input in a loop gets an error "
                "reply each time, a log line only within this budget); 0: no cap");
   flags.Define("log-burst", "50", "log lines allowed at once before the average cap applies");
+  flags.Define("curve-secret", "",
+               "the server's CURVE key pair (libzmq's key-file format, with its secret-key): "
+               "only clients in --authorized-clients are served");
+  flags.Define("authorized-clients", "",
+               "directory of the public key files of the clients CURVE admits");
+  flags.DefineSwitch("insecure",
+                     "serve a non-loopback --bind without CURVE keys: anyone who reaches the "
+                     "port can make and step pools");
+  flags.Define("parent-pid", "0",
+               "stop, as on SIGTERM, once this process is no longer the server's parent (it "
+               "exited): a private server does not outlive its client; 0: never");
   flags.Define("cpus", "",
                "CPUs every server thread (serve loop, workers, ZeroMQ I/O) runs on, as taskset "
                "lists them (0 or 0-3,6); empty: any. Keeps the server off the learner's cores");
@@ -74,7 +90,7 @@ int main(int argc, char** argv) {
   Status s;
   atcsim::ServiceOptions options;
   long long threads, max_envs, max_total, max_aircraft, max_pools, max_bytes, max_unsent,
-      max_shared, max_queued, log_burst;
+      max_shared, max_queued, log_burst, parent_pid;
   double idle, log_rate;
   for (const Status& parsed :
        {flags.GetInt("threads", &threads), flags.GetInt("max-envs-per-pool", &max_envs),
@@ -84,7 +100,8 @@ int main(int argc, char** argv) {
         flags.GetInt("max-unsent-reply-bytes", &max_unsent),
         flags.GetInt("max-shared-memory-bytes", &max_shared),
         flags.GetInt("max-queued-requests", &max_queued), flags.GetDouble("idle-timeout-s", &idle),
-        flags.GetDouble("log-lines-per-s", &log_rate), flags.GetInt("log-burst", &log_burst)}) {
+        flags.GetDouble("log-lines-per-s", &log_rate), flags.GetInt("log-burst", &log_burst),
+        flags.GetInt("parent-pid", &parent_pid)}) {
     if (!parsed.ok()) {
       std::cerr << "atcsim-server: " << parsed.message() << "\n";
       return 2;
@@ -106,7 +123,8 @@ int main(int argc, char** argv) {
                          Range{"max-unsent-reply-bytes", double(max_unsent), 0, kNoMax},
                          Range{"max-shared-memory-bytes", double(max_shared), 0, kNoMax},
                          Range{"max-queued-requests", double(max_queued), 1, 1000000},
-                         Range{"log-burst", double(log_burst), 1, 1000000}}) {
+                         Range{"log-burst", double(log_burst), 1, 1000000},
+                         Range{"parent-pid", double(parent_pid), 0, kNoMax}}) {
     if (r.value < r.min || r.value > r.max) {
       const auto text = [](double v) { return std::to_string(static_cast<long long>(v)); };
       const std::string range =
@@ -127,14 +145,14 @@ int main(int argc, char** argv) {
     return 2;
   }
   std::vector<int> cpus;
-  const auto cpu_flag_error = [&flags](const char* flag, const Status& why) {
+  const auto flag_error = [&flags](const char* flag, const Status& why) {
     std::cerr << "atcsim-server: --" << flag << "=" << flags.Get(flag) << ": " << why.message()
               << "\n";
     return 2;
   };
   s = atcsim::ParseCpuList(flags.Get("cpus"), &cpus);
   if (s.ok()) s = atcsim::PinThisThreadAndItsChildren(cpus);  // validates; before any thread
-  if (!s.ok()) return cpu_flag_error("cpus", s);
+  if (!s.ok()) return flag_error("cpus", s);
   atcsim::ServerLog().SetLimits(log_rate, static_cast<double>(log_burst));
   atcsim::RouteProtobufLogsToServerLog();
   options.threads = static_cast<int>(threads);
@@ -159,6 +177,30 @@ int main(int argc, char** argv) {
     std::cerr << "atcsim-server: " << e.what() << "\n";
     return 2;
   }
+  const std::string secret_file = flags.Get("curve-secret");
+  const std::string clients_dir = flags.Get("authorized-clients");
+  if (secret_file.empty() != clients_dir.empty()) {
+    std::cerr << "atcsim-server: --curve-secret and --authorized-clients go together: give "
+                 "both, or neither\n";
+    return 2;
+  }
+  if (secret_file.empty() && !flags.GetSwitch("insecure") &&
+      atcsim::IsReachableFromOtherMachines(flags.Get("bind"))) {
+    std::cerr << "atcsim-server: --bind=" << flags.Get("bind")
+              << " can be reached from other machines: give CURVE keys (--curve-secret and "
+                 "--authorized-clients), or --insecure to serve anyone who reaches it\n";
+    return 2;
+  }
+  if (!secret_file.empty()) {
+    atcsim::CurveKeys keys;
+    std::set<std::string> clients;
+    s = atcsim::ReadCurveKeyFile(secret_file, /*need_secret=*/true, &keys);
+    if (!s.ok()) return flag_error("curve-secret", s);
+    s = atcsim::ReadAuthorizedClients(clients_dir, &clients);
+    if (!s.ok()) return flag_error("authorized-clients", s);
+    s = server->EnableCurve(keys, std::move(clients));
+    if (!s.ok()) return flag_error("curve-secret", s);
+  }
   std::string bound;
   s = server->Bind(flags.Get("bind"), &bound);
   if (!s.ok()) {
@@ -174,7 +216,24 @@ int main(int argc, char** argv) {
               static_cast<unsigned long long>(open_files),
               atcsim::FormatCpuList(serve_cpus).c_str());
   std::fflush(stdout);
+  // A parent that is killed cannot stop its child; the child notices it was handed to another
+  // parent (getppid changes) and stops itself.
+  std::thread parent_watch;
+  if (parent_pid > 0) {
+    parent_watch = std::thread([parent = static_cast<pid_t>(parent_pid)] {
+      while (!g_stop.load()) {
+        if (getppid() != parent) {
+          atcsim::LogUnlimitedF("atcsim-server: parent %d is gone; stopping",
+                                static_cast<int>(parent));
+          g_stop.store(true);
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
+    });
+  }
   server->Run(g_stop, /*poll_ms=*/100);
+  if (parent_watch.joinable()) parent_watch.join();
   std::printf("atcsim-server stopped\n");
   return 0;
 }

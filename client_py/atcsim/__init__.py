@@ -9,6 +9,7 @@ close; pass ``endpoint="tcp://host:port"`` to use a running ``atcsim-server``.
 """
 
 from atcsim.connection import Connection
+from atcsim.curve import CurveKeys
 from atcsim.errors import AtcsimError, AtcsimTimeout
 from atcsim.gymnasium_vector_env import AtcsimGymnasiumVectorEnv
 from atcsim.local_server import LocalServer
@@ -38,5 +39,5 @@ def gymnasium_vector_env(config, num_envs, endpoint=None,
 
 
 __all__ = ["AtcsimError", "AtcsimGymnasiumVectorEnv", "AtcsimTimeout", "AtcsimParallelEnv",
-           "AtcsimVectorEnv", "Batch", "Connection", "EnvSpec", "LocalServer", "RemotePool",
-           "gymnasium_vector_env", "parallel_env", "vector_env"]
+           "AtcsimVectorEnv", "Batch", "Connection", "CurveKeys", "EnvSpec", "LocalServer",
+           "RemotePool", "gymnasium_vector_env", "parallel_env", "vector_env"]

@@ -12,6 +12,7 @@ from typing import Dict
 import zmq
 
 from atcsim._proto import pb
+from atcsim.curve import CurveKeys
 from atcsim.errors import AtcsimError, AtcsimTimeout
 
 PROTOCOL_VERSION = 2
@@ -23,14 +24,23 @@ _BODIES = ("hello", "make", "reset", "step", "close", "stats", "policy")
 
 class Connection:
     """One socket to one server. Several requests may be in flight: ``send`` returns a request
-    id and ``recv`` waits for that id's response, keeping others that arrive first."""
+    id and ``recv`` waits for that id's response, keeping others that arrive first. ``curve``:
+    the keys for a server that requires CURVE (atcsim.curve); None takes them from the
+    ATCSIM_CURVE_* environment variables where set, for a tcp:// endpoint (a local socket is
+    a private server's), and False uses none."""
 
-    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None):
+    def __init__(self, endpoint: str, timeout_s: float = 60.0, context: zmq.Context | None = None,
+                 curve: CurveKeys | None | bool = None):
         self.endpoint = endpoint
         self._timeout_s = timeout_s
+        if curve is None:
+            curve = CurveKeys.from_env() if endpoint.startswith("tcp://") else None
+        self._curve = curve or None
         self._context = context or zmq.Context.instance()
         self._socket = self._context.socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
+        if self._curve is not None:
+            self._curve.apply(self._socket)
         self._socket.connect(endpoint)
         self._default_rcvtimeo = max(1, int(timeout_s * 1000))
         self._socket.setsockopt(zmq.RCVTIMEO, self._default_rcvtimeo)
@@ -100,7 +110,13 @@ class Connection:
             frame = socket.recv(copy=False)
         except zmq.Again:
             timeout = self.timeout_s if timeout_s is None else timeout_s
-            raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s") from None
+            why = ""
+            if self._curve is not None:
+                why = ("; with CURVE keys this is also what a failed handshake looks like: check "
+                       "the server's public key, and that this client's public key is in the "
+                       "server's --authorized-clients")
+            raise AtcsimTimeout(f"no response from {self.endpoint} within {timeout} s{why}") \
+                from None
         response = pb.Response()
         # From bytes, not frame.buffer: upb parses a memoryview slower than a copy of a frame
         # this small.

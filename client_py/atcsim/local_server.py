@@ -29,7 +29,8 @@ def find_server_binary() -> str:
 
 
 class LocalServer:
-    """An atcsim-server child process, stopped by ``stop()`` (SIGTERM, then SIGKILL)."""
+    """An atcsim-server child process, stopped by ``stop()`` (SIGTERM, then SIGKILL), or by
+    itself when this process exits without stopping it."""
 
     def __init__(self, bind: str | None = None, threads: int = 1, extra_args: Sequence[str] = (),
                  binary: str | None = None, ready_timeout_s: float = 30.0,
@@ -42,7 +43,9 @@ class LocalServer:
             # A local socket: private to this machine, no port to collide on.
             self._tmpdir = tempfile.mkdtemp(prefix="atcsim-")
             bind = f"ipc://{self._tmpdir}/server.sock"
-        args = [binary or find_server_binary(), "--bind", bind, "--threads", str(threads)]
+        # --parent-pid: the server stops itself if this process is killed before stop().
+        args = [binary or find_server_binary(), "--bind", bind, "--threads", str(threads),
+                "--parent-pid", str(os.getpid())]
         if cpus is not None:
             args += ["--cpus", ",".join(str(int(c)) for c in sorted(set(cpus)))]
         args += list(extra_args)

@@ -9,6 +9,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from atcsim.connection import Connection
+from atcsim.curve import CurveKeys
 from atcsim.local_server import LocalServer
 from atcsim.remote_pool import RemotePool, close_quietly, remake
 from atcsim.render import sector_image
@@ -30,27 +31,29 @@ class AtcsimParallelEnv(ParallelEnv):
     ``render_mode="rgb_array"``: ``render()`` returns a picture of the sector [512, 512, 3]
     (uint8) with each aircraft's track since the reset. An env pickles to its constructor's
     arguments and unpickles into a fresh connection to the same endpoint, or to a fresh private
-    server where it had one; the episode in progress does not travel.
+    server where it had one; the episode in progress does not travel. ``curve``: the keys for
+    a server that requires CURVE (atcsim.curve), by default from ATCSIM_CURVE_* where set.
     """
 
     metadata = {"name": "atcsim_v1", "render_modes": ["rgb_array"]}
 
     def __init__(self, config: ConfigLike, endpoint: Optional[str] = None, seed: int = 0,
                  timeout_s: float = 60.0, with_state: bool = False,
-                 shared_memory: Optional[bool] = None, render_mode: Optional[str] = None):
+                 shared_memory: Optional[bool] = None, render_mode: Optional[str] = None,
+                 curve: Optional[CurveKeys] = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; one of None, "
                              + ", ".join(repr(m) for m in self.metadata["render_modes"]))
         self._init_args = {"config": dict(config) if not isinstance(config, str) else config,
                            "endpoint": endpoint, "seed": seed, "timeout_s": timeout_s,
                            "with_state": with_state, "shared_memory": shared_memory,
-                           "render_mode": render_mode}
+                           "render_mode": render_mode, "curve": curve}
         self.render_mode = render_mode
         self._with_state = with_state
         self._tracks: list[np.ndarray] = []
         self._server = LocalServer() if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
-                                      timeout_s=timeout_s)
+                                      timeout_s=timeout_s, curve=False if self._server else curve)
         try:
             self._pool = RemotePool(self._connection, config, 1, base_seed=seed,
                                     with_state=with_state or render_mode is not None,

@@ -438,11 +438,12 @@ class RemotePool:
         return np.frombuffer(blob.buffer, _F32).reshape(shape).copy()
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Frees the pool on the server (idempotent). A short timeout: a server that is gone
-        must not stall the learner's shutdown (its idle timeout reclaims the pool anyway)."""
+        """Frees the pool on the server (idempotent). A short timeout, and never longer than
+        the connection's: a server that is gone must not stall the learner's shutdown (its idle
+        timeout reclaims the pool anyway)."""
         if not self._closed:
             self._closed = True
             if self.shared_slots is not None:
                 self.shared_slots.close()
             request_id = self.connection.send("close", pb.CloseRequest(pool_id=self.pool_id))
-            self.connection.recv(request_id, timeout_s=timeout_s)
+            self.connection.recv(request_id, timeout_s=min(timeout_s, self.connection.timeout_s))

@@ -8,6 +8,7 @@ import gymnasium
 import numpy as np
 
 from atcsim.connection import Connection
+from atcsim.curve import CurveKeys
 from atcsim.local_server import LocalServer
 from atcsim.remote_pool import Batch, RemotePool, close_quietly, remake
 from atcsim.spec import ConfigLike
@@ -29,6 +30,9 @@ class AtcsimVectorEnv:
     requires it, False keeps to the socket (``RemotePool``). Either way the arrays are the same,
     read-only views of the reply.
 
+    ``curve``: the keys for a server that requires CURVE (atcsim.curve.CurveKeys); by default
+    they come from the ATCSIM_CURVE_* environment variables where set.
+
     An env pickles to its constructor's arguments and unpickles into a fresh connection to the
     same endpoint, or to a fresh private server where it had one; its episodes do not travel.
     """
@@ -36,15 +40,15 @@ class AtcsimVectorEnv:
     def __init__(self, config: ConfigLike, num_envs: int, endpoint: Optional[str] = None,
                  seed: int = 0, seeds: Optional[Sequence[int]] = None, threads: int = 1,
                  timeout_s: float = 60.0, with_state: bool = False,
-                 shared_memory: Optional[bool] = None):
+                 shared_memory: Optional[bool] = None, curve: Optional[CurveKeys] = None):
         self._init_args = {"config": dict(config) if not isinstance(config, str) else config,
                            "num_envs": num_envs, "endpoint": endpoint, "seed": seed,
                            "seeds": None if seeds is None else list(seeds), "threads": threads,
                            "timeout_s": timeout_s, "with_state": with_state,
-                           "shared_memory": shared_memory}
+                           "shared_memory": shared_memory, "curve": curve}
         self._server = LocalServer(threads=threads) if endpoint is None else None
         self._connection = Connection(self._server.endpoint if self._server else endpoint,
-                                      timeout_s=timeout_s)
+                                      timeout_s=timeout_s, curve=False if self._server else curve)
         try:
             self._pool = RemotePool(self._connection, config, num_envs, seeds=seeds,
                                     base_seed=seed, with_state=with_state,

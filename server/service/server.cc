@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <future>
 #include <iterator>
 #include <memory>
 #include <new>
@@ -138,7 +139,80 @@ Server::Server(const ServiceOptions& options)
   sockets_->router.set(zmq::sockopt::rcvhwm, options.max_queued_requests);
 }
 
-Server::~Server() = default;
+Server::~Server() {
+  zap_stop_.store(true);
+  if (zap_thread_.joinable()) zap_thread_.join();  // before the context it uses ends
+}
+
+namespace {
+
+// Answers ZAP requests (RFC 27) until `stop`: CURVE clients whose public key is authorised get
+// 200, all others 400. The socket is bound before `bound` is set, so no handshake can come first.
+void ServeZap(zmq::context_t& context, const std::set<std::string>& authorized,
+              const std::atomic<bool>& stop, std::promise<void>& bound) {
+  zmq::socket_t zap(context, zmq::socket_type::rep);
+  zap.set(zmq::sockopt::linger, 0);
+  zap.set(zmq::sockopt::rcvtimeo, 100);
+  zap.bind("inproc://zeromq.zap.01");
+  bound.set_value();
+  while (!stop.load()) {
+    std::vector<zmq::message_t> frames;
+    try {
+      zmq::message_t frame;
+      if (!zap.recv(frame, zmq::recv_flags::none)) continue;
+      frames.push_back(std::move(frame));
+      while (frames.back().more()) {
+        zmq::message_t more;
+        (void)zap.recv(more, zmq::recv_flags::none);
+        frames.push_back(std::move(more));
+      }
+    } catch (const zmq::error_t&) {
+      continue;  // EINTR: the loop condition decides
+    }
+    // version, request id, domain, address, routing id, mechanism, credentials...
+    const bool well_formed = frames.size() >= 6;
+    const std::string mechanism = well_formed ? frames[5].to_string() : "";
+    const std::string key = frames.size() >= 7 ? frames[6].to_string() : "";
+    const bool admitted = mechanism == "CURVE" && authorized.count(key) > 0;
+    if (!admitted) {
+      LogF("atcsim-server: refused a %s client from %s: %s",
+           mechanism.empty() ? "malformed" : mechanism.c_str(),
+           well_formed ? frames[3].to_string().c_str() : "?",
+           mechanism == "CURVE" ? ("unknown key " + CurveKeyText(key)).c_str()
+                                : "not a CURVE client");
+    }
+    const std::string request_id = frames.size() >= 2 ? frames[1].to_string() : "";
+    const std::string user = admitted ? CurveKeyText(key) : "";
+    const std::string reply[] = {
+        "1.0", request_id, admitted ? "200" : "400", admitted ? "OK" : "unknown client key",
+        user,  ""};
+    try {
+      for (size_t i = 0; i < 6; ++i) {
+        zap.send(zmq::buffer(reply[i]), i < 5 ? zmq::send_flags::sndmore : zmq::send_flags::none);
+      }
+    } catch (const zmq::error_t&) {
+    }
+  }
+}
+
+}  // namespace
+
+Status Server::EnableCurve(const CurveKeys& keys, std::set<std::string> authorized) {
+  if (keys.secret_key.size() != 32) {
+    return Status(StatusCode::kInvalidArgument, "CURVE needs the server's secret key");
+  }
+  auto bound = std::make_shared<std::promise<void>>();
+  std::future<void> ready = bound->get_future();
+  zap_thread_ = std::thread([this, authorized = std::move(authorized), bound] {
+    ServeZap(sockets_->context, authorized, zap_stop_, *bound);
+  });
+  ready.wait();
+  sockets_->router.set(zmq::sockopt::curve_server, true);
+  sockets_->router.set(zmq::sockopt::curve_secretkey, keys.secret_key);
+  // The ZAP domain is what libzmq hands the handler; with CURVE it consults a handler anyway.
+  sockets_->router.set(zmq::sockopt::zap_domain, "atcsim");
+  return Status::Ok();
+}
 
 Status Server::Bind(const std::string& endpoint, std::string* bound) {
   std::string target = endpoint;
@@ -162,7 +236,17 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
   router.set(zmq::sockopt::rcvtimeo, poll_ms);
   double last_reclaim = NowSeconds();
   std::vector<zmq::message_t> frames;
-  while (!stop.load()) {
+  // Once stopped, requests still arrive and are answered until none has come for a short quiet
+  // spell (a request already sent may still be in transit), for at most kDrainSeconds; then
+  // the replies get as long again to leave when the socket closes.
+  constexpr double kDrainSeconds = 1.0;
+  constexpr int kQuietMs = 100;
+  double drain_until = 0;
+  while (true) {
+    if (drain_until == 0 && stop.load()) {
+      drain_until = NowSeconds() + kDrainSeconds;
+      router.set(zmq::sockopt::rcvtimeo, kQuietMs);
+    }
     frames.clear();
     try {
       zmq::message_t frame;
@@ -189,7 +273,11 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
       sockets_->ForgetSent();
       last_reclaim = now;
     }
-    if (frames.empty()) continue;
+    if (frames.empty()) {
+      if (drain_until != 0) break;  // quiet: nothing left in flight
+      continue;
+    }
+    if (drain_until != 0 && now > drain_until) break;
     const std::string identity = frames[0].to_string();
     const std::string* reply;
     if (frames.size() != 2 && frames.size() != 3) {
@@ -227,6 +315,7 @@ void Server::Run(const std::atomic<bool>& stop, int poll_ms) {
     }
     service_.AddSendSeconds(NowSeconds() - send_start);
   }
+  router.set(zmq::sockopt::linger, static_cast<int>(kDrainSeconds * 1000));
   ServerLog().FlushUnlimited();
 }
 

@@ -13,6 +13,11 @@ void Flags::Define(const std::string& name, const std::string& default_value,
   order_.push_back(name);
 }
 
+void Flags::DefineSwitch(const std::string& name, const std::string& help) {
+  Define(name, "false", help);
+  entries_[name].is_switch = true;
+}
+
 bool Flags::Parse(int argc, char** argv, std::string* error) {
   for (int i = 1; i < argc; ++i) {
     std::string arg = argv[i];
@@ -36,6 +41,14 @@ bool Flags::Parse(int argc, char** argv, std::string* error) {
     if (it == entries_.end()) {
       *error = "unknown flag --" + name + " (see --help)";
       return false;
+    }
+    if (it->second.is_switch) {
+      if (has_value && value != "true" && value != "false") {
+        *error = "switch --" + name + " takes no value, or =true or =false, not '" + value + "'";
+        return false;
+      }
+      it->second.value = has_value ? value : "true";
+      continue;
     }
     if (!has_value) {
       if (i + 1 >= argc) {

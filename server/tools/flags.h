@@ -21,6 +21,9 @@ class Flags {
   // Declares a flag with its default value (as text) and a one-line help.
   void Define(const std::string& name, const std::string& default_value, const std::string& help);
 
+  // Declares a switch: false by default, true when given bare (--name), or --name=true|false.
+  void DefineSwitch(const std::string& name, const std::string& help);
+
   // Parses argv. Returns false with `error` set for unknown flags or missing values; sets
   // help_requested() for --help / -h.
   bool Parse(int argc, char** argv, std::string* error);
@@ -40,10 +43,13 @@ class Flags {
   Status GetInt(const std::string& name, long long* out) const;
   Status GetDouble(const std::string& name, double* out) const;
   Status GetIntList(const std::string& name, std::vector<long long>* out) const;
+  // A switch's value.
+  bool GetSwitch(const std::string& name) const { return Get(name) == "true"; }
 
  private:
   struct Entry {
     std::string value, default_value, help;
+    bool is_switch = false;
   };
   std::string usage_;
   std::map<std::string, Entry> entries_;

@@ -415,6 +415,7 @@ def test_a_client_sending_faster_than_the_server_steps_is_held_back_not_queued_i
     (["--log-burst", "0"], "--log-burst=0: must be in [1, 1000000]"),
     (["--max-unsent-reply-bytes", "-1"], "--max-unsent-reply-bytes=-1: must be >= 0"),
     (["--max-queued-requests", "0"], "--max-queued-requests=0: must be in [1, 1000000]"),
+    (["--parent-pid", "-1"], "--parent-pid=-1: must be >= 0"),
     (["--cpus", "x"], '--cpus=x: CPU list "x": "x" is not a CPU number'),
     (["--cpus", "1-0"], '--cpus=1-0: CPU list "1-0": range "1-0" runs backwards'),
     (["--cpus", "1023"], "--cpus=1023: CPU 1023 is not one this process may run on"),

@@ -128,5 +128,24 @@ TEST_CASE("ParseForMain says whether a tool's main goes on, and with what it exi
   CHECK_FALSE(parse(good).has_value());
 }
 
+TEST_CASE("A switch is true when given bare, or as =true or =false") {
+  for (const auto& [args, value] : std::vector<std::pair<std::vector<std::string>, bool>>{
+           {{}, false},
+           {{"--insecure", "--threads", "2"}, true},
+           {{"--insecure=false"}, false},
+           {{"--insecure=true"}, true}}) {
+    Flags flags = ExampleFlags();
+    flags.DefineSwitch("insecure", "serve anyone");
+    std::string error;
+    REQUIRE(ParseArgs(&flags, args, &error));
+    CHECK(flags.GetSwitch("insecure") == value);
+  }
+  Flags flags = ExampleFlags();
+  flags.DefineSwitch("insecure", "serve anyone");
+  std::string error;
+  CHECK_FALSE(ParseArgs(&flags, {"--insecure=yes"}, &error));
+  CHECK(error == "switch --insecure takes no value, or =true or =false, not 'yes'");
+}
+
 }  // namespace
 }  // namespace atcsim
