@@ -125,22 +125,24 @@ def _check_servers(endpoints: List[str], timeout_s: float = 10.0) -> None:
             conn.close()
 
 
-def _check_out_dir(out_dir: str, names: List[str]) -> None:
+def _check_out_dir(out_dir: str, names: List[str]) -> bool:
     """Refuses, before anything is written, a grid directory that is a file, or that holds
-    files but no grid (neither a Tune experiment nor a run of this grid)."""
+    files but no grid (neither a Tune experiment nor a run of this grid). Returns whether it
+    holds a Tune experiment to resume."""
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise SystemExit(f"--out {out_dir} is a file, not a grid directory")
     if not os.path.isdir(out_dir) or not os.listdir(out_dir):
-        return
+        return False
     path = os.path.join(out_dir, EXPERIMENT)
     if os.path.exists(path):
         if not tune.Tuner.can_restore(path):
             raise SystemExit(f"{path} is not a Tune experiment that can be resumed; give a new "
                              "directory")
-        return
+        return True
     if not any(os.path.isdir(os.path.join(out_dir, n)) for n in names):
         raise SystemExit(f"{out_dir} holds no grid to resume (no {EXPERIMENT}/ and no run of "
                          "this grid); give a new or empty directory, or an earlier grid's --out")
+    return False
 
 
 def run_grid_on_ray(runs: List[Run], profile: Dict, out_dir: str, address: Optional[str],
@@ -149,11 +151,10 @@ def run_grid_on_ray(runs: List[Run], profile: Dict, out_dir: str, address: Optio
     """Runs (or resumes) the grid as Tune trials; copies each finished run to out_dir/NAME.
     ``cpus`` caps a local Ray's CPUs, and so the trials at once."""
     out_dir = os.path.abspath(out_dir)
-    _check_out_dir(out_dir, [r.name for r in runs])
+    resuming = _check_out_dir(out_dir, [r.name for r in runs])
     _check_servers(list(endpoints))
     runs = [r for r in runs if not os.path.exists(os.path.join(out_dir, r.name, "eval.json"))]
     path = os.path.join(out_dir, EXPERIMENT)
-    resuming = tune.Tuner.can_restore(path)
     if not runs and not resuming:
         return  # every run is finished
     os.makedirs(out_dir, exist_ok=True)
