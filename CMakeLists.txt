@@ -138,7 +138,7 @@ add_library(atcsim_service server/service/affinity.cc server/service/codec.cc se
   server/service/shared_memory.cc)
 target_link_libraries(atcsim_service PUBLIC atcsim_pool atcsim_proto cppzmq)
 
-add_executable(atcsim-server server/main.cc server/tools/flags.cc)
+add_executable(atcsim-server server/main.cc server/tools/flags.cc server/tools/server_flags.cc)
 target_link_libraries(atcsim-server PRIVATE atcsim_service)
 
 # `pip install .` (scikit-build-core, pyproject.toml) builds the server and ships it inside the
@@ -172,7 +172,7 @@ if(ATCSIM_BUILD_TESTS)
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
       env/env_test env/floor_test env/geometric_test env/mvp_test pool/thread_pool_test pool/pool_test service/affinity_test service/codec_test service/log_test
       service/service_test service/shared_memory_test service/server_test service/curve_test
-      tools/flags_test)
+      tools/flags_test tools/server_flags_test)
     string(REPLACE "/" "_" target ${name})
     add_executable(${target} tests/${name}.cc)
     target_link_libraries(${target} PRIVATE atcsim_service atcsim_test_main)
@@ -182,6 +182,7 @@ if(ATCSIM_BUILD_TESTS)
   endforeach()
   # The tools' flag parser is compiled into each tool, not into a library.
   target_sources(tools_flags_test PRIVATE server/tools/flags.cc)
+  target_sources(tools_server_flags_test PRIVATE server/tools/flags.cc server/tools/server_flags.cc)
   # Every build steps the fixed episodes to the committed bits; a change of behaviour made on
   # purpose updates the file in the same commit (build/atcsim-digest > tests/reference_digest.txt).
   add_test(NAME digest_matches_reference
