@@ -65,7 +65,7 @@ endif()
 set(ATCSIM_SANITIZE "" CACHE STRING "-fsanitize= list for the whole build (empty: none)")
 if(ATCSIM_SANITIZE)
   add_compile_options(-fsanitize=${ATCSIM_SANITIZE} -fno-omit-frame-pointer
-                      -fno-sanitize-recover=all -Wno-maybe-uninitialized)
+                      -fno-sanitize-recover=all $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
   add_link_options(-fsanitize=${ATCSIM_SANITIZE})
 endif()
 
@@ -187,6 +187,32 @@ if(ATCSIM_BUILD_TESTS)
   # purpose updates the file in the same commit (build/atcsim-digest > tests/reference_digest.txt).
   add_test(NAME digest_matches_reference
            COMMAND atcsim-digest --check ${CMAKE_CURRENT_SOURCE_DIR}/tests/reference_digest.txt)
+endif()
+
+# Fuzz targets of every parser of outside input (tests/fuzz). Each is built as a replayer that
+# the tests run over its seed corpus and its regression inputs; with ATCSIM_FUZZ (clang, set by
+# scripts/fuzz.sh with ATCSIM_SANITIZE=address,undefined,fuzzer-no-link) as a libFuzzer binary.
+option(ATCSIM_FUZZ "Build the libFuzzer targets (clang)" OFF)
+if(ATCSIM_BUILD_TESTS OR ATCSIM_FUZZ)
+  foreach(fuzzer request env_config scenario_json server_flags)
+    set(sources tests/fuzz/${fuzzer}_fuzzer.cc)
+    if(fuzzer STREQUAL "server_flags")
+      list(APPEND sources server/tools/flags.cc server/tools/server_flags.cc)
+    endif()
+    if(ATCSIM_FUZZ)
+      add_executable(fuzz_${fuzzer} ${sources})
+      target_link_libraries(fuzz_${fuzzer} PRIVATE atcsim_service)
+      target_link_options(fuzz_${fuzzer} PRIVATE -fsanitize=fuzzer)
+    else()
+      add_executable(fuzz_${fuzzer}_replay ${sources} tests/fuzz/replay_main.cc)
+      target_link_libraries(fuzz_${fuzzer}_replay PRIVATE atcsim_service)
+      set(inputs ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/corpus/${fuzzer})
+      if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/regressions/${fuzzer})
+        list(APPEND inputs ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/regressions/${fuzzer})
+      endif()
+      add_test(NAME fuzz_${fuzzer}_inputs COMMAND fuzz_${fuzzer}_replay ${inputs})
+    endif()
+  endforeach()
 endif()
 
 if(ATCSIM_BUILD_BENCH)

@@ -2,7 +2,8 @@
 # Runs every test: installs what is missing, builds, runs the Catch2 suite and the pytest suite
 # (real atcsim-server processes on loopback), checks that the Release build (AVX2 where the
 # machine has it) and a Debug build for the x86-64 baseline both produce the committed reference
-# digest, and runs the tests again against sanitized builds (scripts/sanitize.sh).
+# digest, runs the tests again against sanitized builds (scripts/sanitize.sh), and fuzzes each
+# parser of outside input briefly (scripts/fuzz.sh).
 source "$(dirname "$0")/common.sh"
 "$ROOT/scripts/setup.sh"
 
@@ -27,5 +28,8 @@ if [ "${#sources[@]}" -gt 0 ]; then
 fi
 log "sanitizers (ASan + UBSan: every test; TSan: the threaded pools)"
 "$ROOT/scripts/sanitize.sh"
+
+log "fuzzing (each parser of outside input for 30 s, from the seed corpus)"
+"$ROOT/scripts/fuzz.sh" 30
 
 echo "all checks passed"
