@@ -13,7 +13,7 @@
 #include "server/env/env_config.h"
 #include "server/service/codec.h"
 #include "server/tools/run_episode.h"
-#include "tests/fuzz/fuzz_check.h"
+#include "tests/fuzz/fuzz_util.h"
 
 namespace {
 
@@ -38,6 +38,7 @@ atcsim::EnvConfig FromResolvedParams(const atcsim::EnvConfig& config) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  QuietLogs();
   atcsim::v2::EnvConfig wire;
   if (!wire.ParseFromArray(data, static_cast<int>(size))) return 0;
   atcsim::EnvConfig config;

@@ -11,9 +11,8 @@
 #include <string>
 
 #include "atcsim/v2/atcsim.pb.h"
-#include "server/service/log.h"
 #include "server/service/service.h"
-#include "tests/fuzz/fuzz_check.h"
+#include "tests/fuzz/fuzz_util.h"
 
 namespace {
 
@@ -58,12 +57,7 @@ void HandleAndCheck(atcsim::Service& service, const atcsim::FrameBytes& header,
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  static const bool quiet = [] {
-    atcsim::ServerLog().SetSink([](const std::string&) {});
-    atcsim::RouteProtobufLogsToServerLog();
-    return true;
-  }();
-  (void)quiet;
+  QuietLogs();
   atcsim::Service service(FuzzOptions());
   const uint8_t* end = data + size;
   double now_s = 0;

@@ -12,7 +12,7 @@
 #include "server/env/env.h"
 #include "server/env/env_config.h"
 #include "server/tools/run_episode.h"
-#include "tests/fuzz/fuzz_check.h"
+#include "tests/fuzz/fuzz_util.h"
 
 namespace {
 

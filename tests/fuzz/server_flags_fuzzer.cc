@@ -8,7 +8,7 @@
 
 #include "server/tools/flags.h"
 #include "server/tools/server_flags.h"
-#include "tests/fuzz/fuzz_check.h"
+#include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   std::vector<std::string> args = {"atcsim-server"};

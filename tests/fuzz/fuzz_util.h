@@ -1,10 +1,13 @@
 // What the fuzz targets share: a check that stops the process the way libFuzzer reports a crash,
-// whatever the build (NDEBUG does not turn it off).
-#ifndef ATCSIM_TESTS_FUZZ_FUZZ_CHECK_H_
-#define ATCSIM_TESTS_FUZZ_FUZZ_CHECK_H_
+// whatever the build (NDEBUG does not turn it off), and a quiet log.
+#ifndef ATCSIM_TESTS_FUZZ_FUZZ_UTIL_H_
+#define ATCSIM_TESTS_FUZZ_FUZZ_UTIL_H_
 
 #include <cstdio>
 #include <cstdlib>
+#include <string>
+
+#include "server/service/log.h"
 
 // Aborts with the failed condition and where it is.
 #define FUZZ_CHECK(condition)                                                                 \
@@ -15,4 +18,15 @@
     }                                                                                         \
   } while (0)
 
-#endif  // ATCSIM_TESTS_FUZZ_FUZZ_CHECK_H_
+// Sends the server's log, and protobuf's own lines (invalid UTF-8 in a string field, which a
+// fuzzer makes all the time), nowhere. Idempotent.
+inline void QuietLogs() {
+  static const bool quiet = [] {
+    atcsim::ServerLog().SetSink([](const std::string&) {});
+    atcsim::RouteProtobufLogsToServerLog();
+    return true;
+  }();
+  (void)quiet;
+}
+
+#endif  // ATCSIM_TESTS_FUZZ_FUZZ_UTIL_H_
