@@ -11,8 +11,14 @@ bool IsWholeMultiple(double a, double b) {
   return std::fabs(q - std::round(q)) < 1e-9 && std::round(q) >= 1;
 }
 
-Status CheckFinite(const char* field, double v) {
-  if (!std::isfinite(v)) return InvalidField(field, v, "must be finite");
+// Rewards go out as float32: a coefficient beyond this could overflow one to infinity (a step
+// sums a term over every aircraft and pair), and no reward design needs one.
+constexpr double kMaxRewardCoefficient = 1e6;
+
+Status CheckRewardCoefficient(const char* field, double v) {
+  if (!(std::abs(v) <= kMaxRewardCoefficient)) {
+    return InvalidField(field, v, "must be finite, in [-1e6, 1e6]");
+  }
   return Status::Ok();
 }
 
@@ -216,17 +222,17 @@ Status ValidateEnvConfig(const EnvConfig& c) {
                         "must be finite and >= 0");
   }
   const RewardConfig& r = c.reward;
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.intrusion", r.intrusion));
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.drift", r.drift));
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.turn_size", r.turn_size));
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.priority", r.priority));
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.action_cost", r.action_cost));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.intrusion", r.intrusion));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.drift", r.drift));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.turn_size", r.turn_size));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.priority", r.priority));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.action_cost", r.action_cost));
   if (r.individual != 0.0 && r.individual != 1.0) {
     return InvalidField("reward.individual", r.individual, "must be 0 (shared) or 1 (individual)");
   }
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.re_intrusion", r.re_intrusion));
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.re_drift", r.re_drift));
-  ATCSIM_RETURN_IF_ERROR(CheckFinite("reward.re_drift_offset", r.re_drift_offset));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.re_intrusion", r.re_intrusion));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.re_drift", r.re_drift));
+  ATCSIM_RETURN_IF_ERROR(CheckRewardCoefficient("reward.re_drift_offset", r.re_drift_offset));
   return Status::Ok();
 }
 

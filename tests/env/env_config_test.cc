@@ -70,6 +70,14 @@ TEST_CASE("Invalid env configs name the field and the value") {
     c.reward.drift = INFINITY;
     CHECK_THAT(ValidateEnvConfig(c).message(), Catch::Contains("reward.drift=inf"));
   }
+  SECTION("a reward coefficient so large a float32 reward could overflow (found by fuzzing)") {
+    c.reward.priority = 1.6e283;
+    CHECK_THAT(ValidateEnvConfig(c).message(),
+               Catch::Contains("reward.priority=") && Catch::Contains("in [-1e6, 1e6]"));
+    EnvConfig at_the_bound = c;
+    at_the_bound.reward.priority = -1e6;
+    CHECK(ValidateEnvConfig(at_the_bound).ok());
+  }
   SECTION("k < 1") {
     c.priority_k = 0;
     CHECK_THAT(ValidateEnvConfig(c).message(), Catch::Contains("priority_k=0"));
