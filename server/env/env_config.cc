@@ -202,6 +202,15 @@ Status ValidateEnvConfig(const EnvConfig& c) {
     return InvalidField("max_time_s", c.max_time_s,
                         "must be a positive whole multiple of substep_s");
   }
+  // Steps and horizons are counted in ints of sub-steps: far beyond any episode, far from
+  // overflow.
+  constexpr double kMaxSubsteps = 1e7;
+  if (c.step_s / c.sim.substep_s > kMaxSubsteps) {
+    return InvalidField("step_s", c.step_s, "must be at most 1e7 sub-steps");
+  }
+  if (c.max_time_s / c.sim.substep_s > kMaxSubsteps) {
+    return InvalidField("max_time_s", c.max_time_s, "must be at most 1e7 sub-steps");
+  }
   if (!std::isfinite(c.max_turn_deg) || c.max_turn_deg <= 0 || c.max_turn_deg > 180) {
     return InvalidField("max_turn_deg", c.max_turn_deg, "must be in (0, 180]");
   }

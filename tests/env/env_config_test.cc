@@ -78,6 +78,11 @@ TEST_CASE("Invalid env configs name the field and the value") {
     at_the_bound.reward.priority = -1e6;
     CHECK(ValidateEnvConfig(at_the_bound).ok());
   }
+  SECTION("a horizon too long to count in sub-steps (found by fuzzing)") {
+    c.max_time_s = 5e245;
+    CHECK_THAT(ValidateEnvConfig(c).message(),
+               Catch::Contains("max_time_s=") && Catch::Contains("at most 1e7 sub-steps"));
+  }
   SECTION("k < 1") {
     c.priority_k = 0;
     CHECK_THAT(ValidateEnvConfig(c).message(), Catch::Contains("priority_k=0"));
