@@ -1,5 +1,6 @@
 #include "server/core/simulator.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "server/core/det_math.h"
@@ -16,6 +17,9 @@ Status ValidateSimConfig(const SimConfig& c) {
   if (!std::isfinite(c.exit_radius_nm) || c.exit_radius_nm <= 0) {
     return InvalidField("exit_radius_nm", c.exit_radius_nm, "must be finite and > 0");
   }
+  if (!std::isfinite(c.turn_rate_deg_s) || c.turn_rate_deg_s < 0) {
+    return InvalidField("turn_rate_deg_s", c.turn_rate_deg_s, "must be finite and >= 0");
+  }
   return Status::Ok();
 }
 
@@ -30,6 +34,7 @@ Status Simulator::Reset(const Scenario& s) {
   present_.assign(n, 1);
   in_intrusion_.assign(n, 0);
   actions_.assign(n, 0);
+  remaining_turn_deg_.assign(n, 0.0);
   present_list_.resize(n);
   for (int i = 0; i < n; ++i) {
     const AircraftStart& a = s.aircraft[i];
@@ -56,16 +61,37 @@ Status Simulator::Reset(const Scenario& s) {
 }
 
 void Simulator::Turn(int i, double degrees) {
+  if (config_.turn_rate_deg_s > 0) {
+    remaining_turn_deg_[i] += degrees;
+  } else {
+    Rotate(i, degrees);
+  }
+  ++actions_[i];
+}
+
+void Simulator::Rotate(int i, double degrees) {
   double h = std::fmod(heading_deg_[i] + degrees, 360.0);
   if (h < 0) h += 360.0;
   heading_deg_[i] = h;
   detmath::SinCosDeg(h, &heading_sin_[i], &heading_cos_[i]);
   vx_[i] = speed_kt_[i] * heading_sin_[i];
   vy_[i] = speed_kt_[i] * heading_cos_[i];
-  ++actions_[i];
+}
+
+void Simulator::FlyTurns() {
+  const double most = config_.turn_rate_deg_s * config_.substep_s;
+  for (int i : present_list_) {
+    const double remaining = remaining_turn_deg_[i];
+    if (remaining == 0.0) continue;
+    // The last part is the remainder itself, so the turn ends at exactly 0 left.
+    const double part = std::clamp(remaining, -most, most);
+    Rotate(i, part);
+    remaining_turn_deg_[i] = remaining - part;
+  }
 }
 
 int Simulator::Advance() {
+  if (config_.turn_rate_deg_s > 0) FlyTurns();
   const double hours = config_.substep_s / 3600.0;
   x_ += vx_ * hours * moving_;
   y_ += vy_ * hours * moving_;

@@ -1,5 +1,6 @@
 // The ATC simulator of paper §2.1: aircraft at one flight level flying straight lines at constant
-// speed, instant turns, removal within the exit radius, and intrusion counting per sub-step.
+// speed, instant turns (or, as an option, a finite turn rate), removal within the exit radius,
+// and intrusion counting per sub-step.
 #ifndef ATCSIM_SERVER_CORE_SIMULATOR_H_
 #define ATCSIM_SERVER_CORE_SIMULATOR_H_
 
@@ -18,6 +19,10 @@ struct SimConfig {
   double substep_s = 5.0;       // one kinematic update; intrusions are counted once per sub-step
   double separation_nm = 5.0;   // a present pair closer than this is an intrusion
   double exit_radius_nm = 5.0;  // an aircraft within this distance of its exit point is removed
+  // 0: turns are instant (the paper's). Otherwise the heading turns toward the instructed one
+  // by at most this many degrees a second: at the start of each sub-step by up to
+  // turn_rate_deg_s * substep_s, then straight for the sub-step (3: a standard-rate turn).
+  double turn_rate_deg_s = 0.0;
 };
 
 // Checks every field; the error names the field and its value.
@@ -33,7 +38,8 @@ class Simulator {
   // Loads a scenario: every aircraft present, heading straight to its exit, time 0.
   Status Reset(const Scenario& scenario);
 
-  // Adds `degrees` (clockwise positive) to aircraft i's heading and counts one executed action.
+  // Adds `degrees` (clockwise positive) to aircraft i's heading, at once or, with a turn rate,
+  // over the next sub-steps (added to any turn still under way), and counts one executed action.
   void Turn(int i, double degrees);
 
   // Moves every present aircraft for one sub-step, removes those that reached their exit, then
@@ -50,6 +56,8 @@ class Simulator {
   bool present(int i) const { return present_[i] != 0; }
   // Whether aircraft i was part of an intrusion in the last sub-step.
   bool in_intrusion(int i) const { return in_intrusion_[i] != 0; }
+  // Degrees of instructed turn aircraft i has still to fly (0 with instant turns).
+  double remaining_turn_deg(int i) const { return remaining_turn_deg_[i]; }
   // Simulated seconds since reset.
   double time_s() const { return time_s_; }
   // Sub-steps since reset.
@@ -115,6 +123,10 @@ class Simulator {
 
  private:
   void CountIntrusions();
+  // Turns aircraft i's heading by `degrees` now.
+  void Rotate(int i, double degrees);
+  // With a turn rate: each present aircraft flies the next part of its remaining turn.
+  void FlyTurns();
 
   SimConfig config_;
   Eigen::ArrayXd x_, y_, exit_x_, exit_y_, speed_kt_, vx_, vy_;
@@ -124,6 +136,7 @@ class Simulator {
   std::vector<int> present_list_;
   std::vector<double> present_x_, present_y_;  // CountIntrusions' scratch, by present_list_ order
   std::vector<int32_t> actions_;
+  std::vector<double> remaining_turn_deg_;
   double time_s_ = 0;
   int64_t substeps_ = 0;
   int last_intrusions_ = 0;

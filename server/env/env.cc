@@ -54,6 +54,7 @@ Status Env::ResetToScenario(const Scenario& scenario, const StepBuffers& out) {
   metrics_.num_aircraft = spec_->num_agents;
   metrics_.actions_per_aircraft.assign(spec_->num_agents, 0);
   last_executed_.clear();
+  pending_turns_.clear();
   last_terms_ = RewardTerms{};
   std::fill(was_present_.begin(), was_present_.end(), 1);
   observer_.ForgetNeighbours();
@@ -88,13 +89,26 @@ void Env::ExecuteTurn(int slot, float action, StepEvents* events) {
   const double degrees = static_cast<double>(action) * config_.max_turn_deg;
   const double magnitude = std::fabs(degrees);
   if (!(magnitude > 0.0) || magnitude < config_.min_turn_deg) return;
-  sim_.Turn(slot, degrees);
+  // The instruction counts now (actions, reward); the aircraft turns once the pilot starts it.
+  if (config_.pilot_delay_steps > 0) {
+    pending_turns_.push_back({metrics_.steps + config_.pilot_delay_steps, slot, degrees});
+  } else {
+    sim_.Turn(slot, degrees);
+  }
   ++events->executed_turns;
   events->turn_size_sum += magnitude / config_.max_turn_deg;
   last_executed_.push_back(slot);
   if (!agent_events_.empty()) {
     agent_events_[slot].executed_turn = true;
     agent_events_[slot].turn_size = magnitude / config_.max_turn_deg;
+  }
+}
+
+void Env::StartDueTurns() {
+  while (!pending_turns_.empty() && pending_turns_.front().start_step <= metrics_.steps) {
+    const PendingTurn& turn = pending_turns_.front();
+    if (sim_.present(turn.slot)) sim_.Turn(turn.slot, turn.degrees);
+    pending_turns_.pop_front();
   }
 }
 
@@ -114,6 +128,7 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
 
   StepEvents events;
   last_executed_.clear();
+  if (!pending_turns_.empty()) StartDueTurns();
   const bool own_rewards = !agent_events_.empty();
   if (own_rewards) std::fill(agent_events_.begin(), agent_events_.end(), AgentEvents{});
   if (config_.use_priority) {

@@ -5,6 +5,7 @@
 #define ATCSIM_SERVER_ENV_ENV_H_
 
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <vector>
 
@@ -92,6 +93,15 @@ class Env {
  private:
   Env(const EnvConfig& config, std::shared_ptr<const EnvSpec> spec);
   void ExecuteTurn(int slot, float action, StepEvents* events);
+  // With a pilot delay: starts the turns instructed pilot_delay_steps steps ago.
+  void StartDueTurns();
+
+  // An instructed turn that the pilot has not started yet.
+  struct PendingTurn {
+    int64_t start_step;  // the step (metrics().steps) at whose start it begins
+    int slot;
+    double degrees;
+  };
 
   const EnvConfig config_;
   const std::shared_ptr<const EnvSpec> spec_;  // shared by the envs of one CreateMany
@@ -105,6 +115,7 @@ class Env {
   std::vector<int> last_executed_;
   std::vector<int> chosen_;
   std::vector<AgentEvents> agent_events_;  // the last step's, with reward.individual
+  std::deque<PendingTurn> pending_turns_;  // in the order instructed
   bool started_ = false;
   bool episode_over_ = false;
 };

@@ -51,11 +51,15 @@ const std::vector<ParamField>& ParamFields() {
       {"sim.separation_nm", nullptr, nullptr, nullptr, nullptr, nullptr, &SimConfig::separation_nm},
       {"sim.exit_radius_nm", nullptr, nullptr, nullptr, nullptr, nullptr,
        &SimConfig::exit_radius_nm},
+      {"sim.turn_rate_deg_s", nullptr, nullptr, nullptr, nullptr, nullptr,
+       &SimConfig::turn_rate_deg_s},
       {"step_s", &EnvConfig::step_s, nullptr, nullptr, nullptr, nullptr, nullptr},
       {"max_time_s", &EnvConfig::max_time_s, nullptr, nullptr, nullptr, nullptr, nullptr},
       {"max_turn_deg", &EnvConfig::max_turn_deg, nullptr, nullptr, nullptr, nullptr, nullptr},
       {"priority_k", nullptr, &EnvConfig::priority_k, nullptr, nullptr, nullptr, nullptr},
       {"min_turn_deg", &EnvConfig::min_turn_deg, nullptr, nullptr, nullptr, nullptr, nullptr},
+      {"pilot_delay_steps", nullptr, &EnvConfig::pilot_delay_steps, nullptr, nullptr, nullptr,
+       nullptr},
       {"cpa_time_cap_s", &EnvConfig::cpa_time_cap_s, nullptr, nullptr, nullptr, nullptr, nullptr},
       {"badea_lookahead_s", &EnvConfig::badea_lookahead_s, nullptr, nullptr, nullptr, nullptr,
        nullptr},
@@ -216,6 +220,9 @@ Status ValidateEnvConfig(const EnvConfig& c) {
   }
   if (!std::isfinite(c.min_turn_deg) || c.min_turn_deg < 0 || c.min_turn_deg > c.max_turn_deg) {
     return InvalidField("min_turn_deg", c.min_turn_deg, "must be in [0, max_turn_deg]");
+  }
+  if (c.pilot_delay_steps < 0 || c.pilot_delay_steps > 1000) {
+    return InvalidField("pilot_delay_steps", c.pilot_delay_steps, "must be in [0, 1000]");
   }
   if (c.use_priority && c.priority_k < 1) {
     return InvalidField("priority_k", c.priority_k, "must be at least 1");

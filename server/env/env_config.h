@@ -64,6 +64,9 @@ struct EnvConfig {
   double cpa_time_cap_s = 1750.0;        // time-to-closest-approach features are capped here
   double badea_lookahead_s = 20.0;       // RE: neighbours sorted by distance in this many s
   double badea_pad_distance_nm = 250.0;  // RE: distance given to missing neighbours
+  // 0: an instruction's turn starts in the step it is given (the paper's). k: the pilot starts
+  // it k steps later; it counts as an action, and in the reward, when given.
+  int pilot_delay_steps = 0;
   RewardConfig reward;
 
   // Sub-steps per env step (step_s / sim.substep_s).

@@ -203,5 +203,56 @@ TEST_CASE("Reset refuses invalid scenarios and sim configs") {
   CHECK_THAT(sim2.Reset(s).message(), Catch::Contains("separation_nm=-1"));
 }
 
+TEST_CASE("A finite turn rate turns the heading a sub-step's worth at a time") {
+  // 360 kt = 0.5 NM a 5 s sub-step; 3 deg/s = at most 15 deg a sub-step. Aircraft 0 flies east
+  // and is told +22.5 deg: 15 deg at the start of the first sub-step, the last 7.5 at the second.
+  Scenario s;
+  s.aircraft = {{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}};
+  SimConfig config;
+  config.turn_rate_deg_s = 3.0;
+  Simulator sim(config);
+  REQUIRE(sim.Reset(s).ok());
+  sim.Turn(0, 22.5);
+  CHECK(sim.heading_deg(0) == 90.0);  // nothing yet: the turn is flown in the sub-steps
+  CHECK(sim.remaining_turn_deg(0) == 22.5);
+  CHECK(sim.actions_per_aircraft()[0] == 1);
+  sim.Advance();
+  CHECK(sim.heading_deg(0) == Approx(105.0));
+  CHECK(sim.remaining_turn_deg(0) == 7.5);
+  const double rad = M_PI / 180.0;
+  CHECK(sim.x(0) == Approx(0.5 * std::sin(105 * rad)));
+  CHECK(sim.y(0) == Approx(0.5 * std::cos(105 * rad)));
+  sim.Advance();
+  CHECK(sim.heading_deg(0) == Approx(112.5));
+  CHECK(sim.remaining_turn_deg(0) == 0.0);
+  CHECK(sim.x(0) == Approx(0.5 * std::sin(105 * rad) + 0.5 * std::sin(112.5 * rad)));
+  sim.Advance();
+  CHECK(sim.heading_deg(0) == Approx(112.5));  // the turn is over
+  SECTION("a second instruction adds to the turn under way, left turns alike") {
+    sim.Turn(1, -10.0);
+    sim.Turn(1, -10.0);
+    sim.Advance();
+    CHECK(sim.heading_deg(1) == Approx(270.0 - 15.0));
+    sim.Advance();
+    CHECK(sim.heading_deg(1) == Approx(250.0));
+    CHECK(sim.actions_per_aircraft()[1] == 2);
+  }
+  SECTION("turn rate 0 is the paper's instant turn") {
+    Simulator instant(SimConfig{});
+    REQUIRE(instant.Reset(s).ok());
+    instant.Turn(0, 22.5);
+    CHECK(instant.heading_deg(0) == 112.5);
+    CHECK(instant.remaining_turn_deg(0) == 0.0);
+  }
+}
+
+TEST_CASE("A negative or non-finite turn rate is refused by name") {
+  SimConfig config;
+  config.turn_rate_deg_s = -1;
+  CHECK_THAT(ValidateSimConfig(config).message(), Catch::Contains("turn_rate_deg_s=-1"));
+  config.turn_rate_deg_s = INFINITY;
+  CHECK_FALSE(ValidateSimConfig(config).ok());
+}
+
 }  // namespace
 }  // namespace atcsim

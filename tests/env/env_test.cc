@@ -394,5 +394,52 @@ TEST_CASE("CreateMany builds envs that share one spec and step like separate one
   CHECK(envs.size() == 3);  // a refused call leaves the output alone
 }
 
+TEST_CASE("A pilot delay starts an instruction's turn that many steps later") {
+  // PA (no priority filter): every agent's action is its turn; action 1.0 = +22.5 deg. With a
+  // delay of 2 steps, the turn given in step 0 starts at the start of step 2.
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("PA", &c).ok());
+  c.scenario.num_aircraft = 2;
+  c.num_neighbours = 1;
+  c.pilot_delay_steps = 2;
+  std::unique_ptr<Env> env;
+  REQUIRE(Env::Create(c, &env).ok());
+  OwnedBuffers b(env->spec());
+  REQUIRE(env->ResetToScenario(Crafted({{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}}), b.view())
+              .ok());
+  std::vector<float> turn = {1.0f, 0.0f};
+  const std::vector<float> none = NoActionJoint(env->spec());
+  REQUIRE(env->Step(turn.data(), b.view()).ok());
+  CHECK(env->metrics().actions == 1);  // counted when given
+  CHECK(env->last_executed() == std::vector<int>{0});
+  CHECK(env->sim().heading_deg(0) == 90.0);
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(env->sim().heading_deg(0) == 90.0);
+  CHECK(env->sim().y(0) == 0.0);  // two steps of 0.5 NM due east
+  REQUIRE(env->Step(none.data(), b.view()).ok());
+  CHECK(env->sim().heading_deg(0) == 112.5);
+  CHECK(env->sim().x(0) == Approx(1.0 + 0.5 * std::sin(112.5 * M_PI / 180.0)));
+  CHECK(env->metrics().actions == 1);
+  SECTION("a reset drops the turns not started") {
+    REQUIRE(env->Step(turn.data(), b.view()).ok());
+    REQUIRE(env->ResetToScenario(Crafted({{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}}),
+                                 b.view())
+                .ok());
+    for (int k = 0; k < 3; ++k) REQUIRE(env->Step(none.data(), b.view()).ok());
+    CHECK(env->sim().heading_deg(0) == 90.0);
+  }
+}
+
+TEST_CASE("The realism options are config params, refused out of range") {
+  EnvConfig c;
+  REQUIRE(MakeEnvConfig("SA", &c).ok());
+  REQUIRE(SetConfigParam("pilot_delay_steps", 3, &c).ok());
+  REQUIRE(SetConfigParam("sim.turn_rate_deg_s", 3, &c).ok());
+  CHECK(c.pilot_delay_steps == 3);
+  CHECK(c.sim.turn_rate_deg_s == 3.0);
+  c.pilot_delay_steps = -1;
+  CHECK_THAT(ValidateEnvConfig(c).message(), Catch::Contains("pilot_delay_steps=-1"));
+}
+
 }  // namespace
 }  // namespace atcsim
