@@ -165,3 +165,28 @@ def test_a_vector_env_pickles_to_a_fresh_connection(server):
     copy.step(copy.no_action())
     venv.close()
     copy.close()
+
+
+def test_realism_options_travel_as_params_and_change_the_flight(server):
+    """A finite turn rate and a pilot delay, set by name; the spec reports them, and the same
+    seed and actions fly differently from the paper's instant turns."""
+    def fly(params):
+        env = atcsim.vector_env({"env": "PA", "num_aircraft": 4, **params}, 1,
+                                endpoint=server.endpoint)
+        try:
+            env.reset(seed=3)
+            env.step(np.ones((1, 4, 1), np.float32))  # every aircraft told +22.5 deg
+            obs, *_ = env.step(env.no_action())
+            return env.spec.params, obs
+        finally:
+            env.close()
+
+    paper_params, paper = fly({})
+    assert paper_params["sim.turn_rate_deg_s"] == 0 and paper_params["pilot_delay_steps"] == 0
+    rate_params, rated = fly({"sim.turn_rate_deg_s": 3.0})
+    assert rate_params["sim.turn_rate_deg_s"] == 3.0
+    delayed_params, delayed = fly({"pilot_delay_steps": 1})
+    assert delayed_params["pilot_delay_steps"] == 1
+    assert not np.array_equal(paper, rated) and not np.array_equal(paper, delayed)
+    with pytest.raises(atcsim.AtcsimError, match="pilot_delay_steps=-1"):
+        fly({"pilot_delay_steps": -1})
