@@ -238,13 +238,8 @@ TEST_CASE("SA executes at most one action per step, the highest priority") {
 }
 
 TEST_CASE("SA with priority_k = 2 executes the two highest priorities") {
-  EnvConfig c;
-  REQUIRE(MakeEnvConfig("SA", &c).ok());
-  c.scenario.num_aircraft = 3;
-  c.num_neighbours = 2;
-  c.priority_k = 2;
-  std::unique_ptr<Env> env;
-  REQUIRE(Env::Create(c, &env).ok());
+  auto env =
+      MakeEnv("SA", 3, 2, TerminationMode::kIndividual, [](EnvConfig& c) { c.priority_k = 2; });
   OwnedBuffers b(env->spec());
   REQUIRE(env->ResetToScenario(StaggeredExits(), b.view()).ok());
   // Priorities 0.3, 0.9, 0.5 with distinct turns: aircraft 1 then 2 execute.
@@ -397,16 +392,11 @@ TEST_CASE("CreateMany builds envs that share one spec and step like separate one
 TEST_CASE("A pilot delay starts an instruction's turn that many steps later") {
   // PA (no priority filter): every agent's action is its turn; action 1.0 = +22.5 deg. With a
   // delay of 2 steps, the turn given in step 0 starts at the start of step 2.
-  EnvConfig c;
-  REQUIRE(MakeEnvConfig("PA", &c).ok());
-  c.scenario.num_aircraft = 2;
-  c.num_neighbours = 1;
-  c.pilot_delay_steps = 2;
-  std::unique_ptr<Env> env;
-  REQUIRE(Env::Create(c, &env).ok());
+  auto env = MakeEnv("PA", 2, 1, TerminationMode::kIndividual,
+                     [](EnvConfig& c) { c.pilot_delay_steps = 2; });
   OwnedBuffers b(env->spec());
-  REQUIRE(env->ResetToScenario(Crafted({{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}}), b.view())
-              .ok());
+  REQUIRE(
+      env->ResetToScenario(Crafted({{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}}), b.view()).ok());
   std::vector<float> turn = {1.0f, 0.0f};
   const std::vector<float> none = NoActionJoint(env->spec());
   REQUIRE(env->Step(turn.data(), b.view()).ok());
@@ -422,8 +412,7 @@ TEST_CASE("A pilot delay starts an instruction's turn that many steps later") {
   CHECK(env->metrics().actions == 1);
   SECTION("a reset drops the turns not started") {
     REQUIRE(env->Step(turn.data(), b.view()).ok());
-    REQUIRE(env->ResetToScenario(Crafted({{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}}),
-                                 b.view())
+    REQUIRE(env->ResetToScenario(Crafted({{0, 0, 100, 0, 360}, {0, 50, -100, 50, 360}}), b.view())
                 .ok());
     for (int k = 0; k < 3; ++k) REQUIRE(env->Step(none.data(), b.view()).ok());
     CHECK(env->sim().heading_deg(0) == 90.0);

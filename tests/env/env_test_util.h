@@ -14,15 +14,18 @@
 namespace atcsim {
 namespace testing {
 
-// An env of the named kind sized for `num_aircraft`, with `num_neighbours` observed.
+// An env of the named kind sized for `num_aircraft`, with `num_neighbours` observed; `edit`,
+// where given, changes the config further before the env is built.
 inline std::unique_ptr<Env> MakeEnv(const std::string& name, int num_aircraft,
                                     int num_neighbours = 4,
-                                    TerminationMode mode = TerminationMode::kIndividual) {
+                                    TerminationMode mode = TerminationMode::kIndividual,
+                                    const std::function<void(EnvConfig&)>& edit = nullptr) {
   EnvConfig c;
   REQUIRE(MakeEnvConfig(name, &c).ok());
   c.scenario.num_aircraft = num_aircraft;
   c.num_neighbours = num_neighbours;
   c.termination = mode;
+  if (edit) edit(c);
   std::unique_ptr<Env> env;
   REQUIRE(Env::Create(c, &env).ok());
   return env;
