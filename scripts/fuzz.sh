@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Fuzzes every parser of outside input with libFuzzer: the request decoder (and the service
 # behind it), the env config and its params, the scenario JSON loader and the server's flags.
-#   scripts/fuzz.sh [SECONDS]        each target for SECONDS (default 60), from the seed corpus
+#   scripts/fuzz.sh [SECONDS [SEED]]  each target for SECONDS (default 60) from the seed corpus;
+#                                     SEED fixes libFuzzer's choices (default: a new one each run)
 # Builds the targets with clang, ASan and UBSan in $BUILD_DIR-fuzz (Debian's clang-14 and its
 # libFuzzer, installed when missing). New inputs go to a scratch corpus, not to the checked-in
 # one; a crash leaves its input in $BUILD_DIR-fuzz/crashes and fails the run: copy it into
@@ -10,6 +11,7 @@
 source "$(dirname "$0")/common.sh"
 
 seconds="${1:-60}"
+seed="${2:-0}"  # libFuzzer's 0: a random seed, printed in each target's log
 DEB_PACKAGES=(clang-14 libclang-rt-14-dev llvm-14 cmake ninja-build)
 install_debian_packages
 
@@ -37,7 +39,7 @@ for target in "${targets[@]}"; do
   # -rss_limit_mb: a target's caps keep it far below this; -timeout: one input longer than this
   # is a hang to report.
   if "$fuzz_dir/fuzz_$target" "$scratch" "$ROOT/tests/fuzz/corpus/$target" "${dict[@]}" \
-      -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=4096 \
+      -max_total_time="$seconds" -seed="$seed" -timeout=10 -rss_limit_mb=2048 -max_len=4096 \
       -print_final_stats=1 -artifact_prefix="$fuzz_dir/crashes/$target-" >"$out" 2>&1; then
     status="ok"
   else

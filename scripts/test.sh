@@ -30,6 +30,7 @@ log "sanitizers (ASan + UBSan: every test; TSan: the threaded pools)"
 "$ROOT/scripts/sanitize.sh"
 
 log "fuzzing (each parser of outside input for 30 s, from the seed corpus)"
-"$ROOT/scripts/fuzz.sh" 30
+# A fixed seed: a finding reproduces with the same command rather than coming and going.
+"$ROOT/scripts/fuzz.sh" 30 1
 
 echo "all checks passed"
