@@ -17,11 +17,9 @@ install_debian_packages
 
 fuzz_dir="$BUILD_DIR-fuzz"
 targets=(request env_config scenario_json server_flags)
-log "building the fuzz targets (clang, ASan + UBSan + libFuzzer) in $fuzz_dir"
-CC=clang-14 CXX=clang++-14 cmake -S "$ROOT" -B "$fuzz_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DATCSIM_FUZZ=ON -DATCSIM_BUILD_TESTS=OFF -DATCSIM_BUILD_BENCH=OFF \
-  -DATCSIM_SANITIZE=address,undefined,fuzzer-no-link >/dev/null
-cmake --build "$fuzz_dir" -j "$(nproc)" --target "${targets[@]/#/fuzz_}"
+BUILD_CPP_OPTIONS=(-DATCSIM_FUZZ=ON -DATCSIM_BUILD_TESTS=OFF -DATCSIM_BUILD_BENCH=OFF
+  -DATCSIM_SANITIZE=address,undefined,fuzzer-no-link)
+CC=clang-14 CXX=clang++-14 build_cpp RelWithDebInfo "$fuzz_dir" "${targets[@]/#/fuzz_}"
 
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:symbolize=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
