@@ -127,6 +127,12 @@ void Simulator::CountIntrusions() {
     px[a] = x_[present_list_[a]];
     py[a] = y_[present_list_[a]];
   }
+  if (p >= grid_min_present_) {
+    const int64_t count = CountIntrusionsOnGrid();
+    last_intrusions_ = static_cast<int>(count);
+    total_intrusions_ += count;
+    return;
+  }
   int64_t count = 0;
   for (int a = 0; a < p; ++a) {
     const double xi = px[a], yi = py[a];
@@ -146,6 +152,43 @@ void Simulator::CountIntrusions() {
   }
   last_intrusions_ = static_cast<int>(count);
   total_intrusions_ += count;
+}
+
+int64_t Simulator::CountIntrusionsOnGrid() {
+  const double s2 = config_.separation_nm * config_.separation_nm;
+  const int p = static_cast<int>(present_list_.size());
+  const double* px = present_x_.data();
+  const double* py = present_y_.data();
+  grid_.Build(px, py, p, config_.separation_nm);
+  int64_t count = 0;
+  for (int a = 0; a < p; ++a) {
+    const double xi = px[a], yi = py[a];
+    const int col = grid_.col_of(a), row = grid_.row_of(a);
+    int64_t found = 0;
+    // Each pair once: later points of a's own cell, then every point of the four cells after it
+    // in the half stencil (east, and the three to the north).
+    const auto check = [&](const int* b, const int* end) {
+      for (; b != end; ++b) {
+        // (px[b] - xi)^2 has the bits of (xi - px[b])^2, so pairs test as in the all-pairs loop.
+        const double dx = px[*b] - xi, dy = py[*b] - yi;
+        if (dx * dx + dy * dy < s2) {
+          ++found;
+          in_intrusion_[present_list_[*b]] = 1;
+        }
+      }
+    };
+    const int* own = grid_.begin(col, row);
+    check(std::upper_bound(own, grid_.end(col, row), a), grid_.end(col, row));
+    if (col + 1 < grid_.cols()) check(grid_.begin(col + 1, row), grid_.end(col + 1, row));
+    if (row + 1 < grid_.rows()) {
+      for (int c = std::max(col - 1, 0); c <= std::min(col + 1, grid_.cols() - 1); ++c) {
+        check(grid_.begin(c, row + 1), grid_.end(c, row + 1));
+      }
+    }
+    if (found > 0) in_intrusion_[present_list_[a]] = 1;
+    count += found;
+  }
+  return count;
 }
 
 int Simulator::CountIntrusionsBruteForce() const {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "server/core/scenario.h"
+#include "server/core/spatial_grid.h"
 #include "server/core/status.h"
 
 namespace atcsim {
@@ -117,12 +118,18 @@ class Simulator {
   double DistanceOverhead() const;
   // Counts present pairs closer than the separation by brute force (a reference for tests).
   int CountIntrusionsBruteForce() const;
+  // From how many present aircraft on Advance counts intrusions through a uniform grid rather
+  // than over all pairs (default kIntrusionGridMinPresent). The count and flags are the same
+  // either way; tests and benchmarks set it to compare the two.
+  void set_grid_min_present(int count) { grid_min_present_ = count; }
 
   // The parameters in use.
   const SimConfig& config() const { return config_; }
 
  private:
   void CountIntrusions();
+  // CountIntrusions' pair search over a grid of present_x_, present_y_; returns the count.
+  int64_t CountIntrusionsOnGrid();
   // Turns aircraft i's heading by `degrees` now.
   void Rotate(int i, double degrees);
   // With a turn rate: each present aircraft flies the next part of its remaining turn.
@@ -135,6 +142,8 @@ class Simulator {
   std::vector<uint8_t> present_, in_intrusion_;
   std::vector<int> present_list_;
   std::vector<double> present_x_, present_y_;  // CountIntrusions' scratch, by present_list_ order
+  UniformGrid grid_;                           // CountIntrusionsOnGrid's scratch
+  int grid_min_present_ = kIntrusionGridMinPresent;
   std::vector<int32_t> actions_;
   std::vector<double> remaining_turn_deg_;
   double time_s_ = 0;

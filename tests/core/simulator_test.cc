@@ -1,6 +1,7 @@
 #include "server/core/simulator.h"
 
 #include <catch2/catch.hpp>
+#include <climits>
 #include <cmath>
 #include <utility>
 
@@ -243,6 +244,40 @@ TEST_CASE("A finite turn rate turns the heading a sub-step's worth at a time") {
     instant.Turn(0, 22.5);
     CHECK(instant.heading_deg(0) == 112.5);
     CHECK(instant.remaining_turn_deg(0) == 0.0);
+  }
+}
+
+TEST_CASE("The grid counts the same intrusions and flags as all pairs") {
+  Rng rng(23);
+  for (int trial = 0; trial < 60; ++trial) {
+    Scenario s;
+    const int m = 2 + static_cast<int>(rng.NextU64() % 600);
+    // From crowded (many pairs inside 5 NM) to sparse, a few aircraft far from the rest.
+    const double side = rng.Uniform(20, 400);
+    for (int i = 0; i < m; ++i) {
+      const double spread = rng.NextUnit() < 0.01 ? 50 * side : side;
+      s.aircraft.push_back({rng.Uniform(0, spread), rng.Uniform(0, spread), rng.Uniform(0, side),
+                            -side, rng.Uniform(400, 500)});
+    }
+    Simulator grid(SimConfig{}), all_pairs(SimConfig{});
+    grid.set_grid_min_present(0);
+    all_pairs.set_grid_min_present(INT_MAX);
+    REQUIRE(grid.Reset(s).ok());
+    REQUIRE(all_pairs.Reset(s).ok());
+    for (int step = 0; step < 12; ++step) {
+      for (int i : grid.present_list()) {
+        if (rng.NextUnit() < 0.3) {
+          const double degrees = rng.Uniform(-22.5, 22.5);
+          grid.Turn(i, degrees);
+          all_pairs.Turn(i, degrees);
+        }
+      }
+      REQUIRE(grid.Advance() == all_pairs.Advance());
+      for (int i = 0; i < m; ++i) REQUIRE(grid.in_intrusion(i) == all_pairs.in_intrusion(i));
+    }
+    REQUIRE(grid.total_intrusions() == all_pairs.total_intrusions());
+    if (trial % 10 == 0)
+      REQUIRE(grid.CountIntrusionsBruteForce() == all_pairs.CountIntrusionsBruteForce());
   }
 }
 
