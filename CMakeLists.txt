@@ -221,10 +221,10 @@ if(ATCSIM_BUILD_BENCH)
   add_executable(atcsim-bench-core bench/core_bench.cc server/tools/flags.cc)
   target_link_libraries(atcsim-bench-core PRIVATE atcsim_pool)
   if(ATCSIM_BUILD_TESTS)
-    # The benchmark's own code paths (every env, the pool table) run and exit 0, which they do
-    # not if any env or pool fails to build or step; no timing is checked.
+    # The benchmark's own code paths (every env, the grid and pool tables) run and exit 0, which
+    # they do not if any env or pool fails to build or step; no timing is checked.
     add_test(NAME bench_core_smoke
              COMMAND atcsim-bench-core --seconds 0.01 --repeats 1 --aircraft 10
-                     --neighbours 2 --pool-envs 1,3)
+                     --neighbours 2 --grid-aircraft 10,200 --pool-envs 1,3)
   endif()
 endif()

@@ -3,6 +3,7 @@
 // run, a naive all-pairs kinematics loop (move + count pairs) as the floor to compare against.
 // Every figure is the best of --repeats runs of --seconds each: on a shared machine other tenants
 // only ever slow a run down, so the best run is the least disturbed one.
+// Then SA N = 4 with the spatial grid against all pairs, for M up to 10,000 (--grid-aircraft).
 // Then the pool's batched step (SA, M = 20, N = 4, autoresets and the batch's output arrays
 // included) for a few batch sizes: what the server's step costs before any protocol, beside the
 // client bench's CPU time per request, and before it the heap a pool's env takes (malloc's
@@ -12,12 +13,14 @@
 // of the CPU time the run wanted the machine's hypervisor gave to other guests.
 // Usage: atcsim-bench-core [--seconds 0.3] [--repeats 3] [--envs SA,PA,...]
 //                          [--aircraft 10,15,20,100,1000] [--neighbours 2,4,8,12]
+//                          [--grid-aircraft 10,20,100,1000,10000 | none]
 //                          [--pool-envs 1,16,64,256 | none] [--cold-kb 0]
 // (--help lists them; a bad or unknown flag exits 2 naming it, before anything runs.)
 #include <malloc.h>
 
 #include <algorithm>
 #include <chrono>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -82,7 +85,11 @@ double NaiveAircraftStepsPerSecond(int m, double budget_s) {
   return static_cast<double>(steps) * m / elapsed;
 }
 
-double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budget_s) {
+// Agent-steps per second of one env stepped with random actions (and env steps per second in
+// *env_steps_per_s, if given). With grid_min_present >= 0 the simulator and the observations
+// switch to the uniform grid from that many present aircraft on (else the defaults hold).
+double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budget_s,
+                              int grid_min_present = -1, double* env_steps_per_s = nullptr) {
   EnvConfig c;
   MakeEnvConfig(name, &c);
   c.scenario.num_aircraft = m;
@@ -94,6 +101,7 @@ double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budg
     std::fprintf(stderr, "%s\n", s.ToString().c_str());
     return 0;
   }
+  if (grid_min_present >= 0) env->set_grid_min_present(grid_min_present);
   OwnedBuffers b(env->spec());
   // Pre-drawn random actions: the policy is not what is measured.
   Rng rng(2);
@@ -113,6 +121,7 @@ double EnvAgentStepsPerSecond(const std::string& name, int m, int n, double budg
     }
     elapsed = Seconds(t0, Clock::now());
   }
+  if (env_steps_per_s != nullptr) *env_steps_per_s = k / elapsed;
   return agent_steps / elapsed;
 }
 
@@ -261,6 +270,8 @@ int Main(int argc, char** argv) {
   flags.Define("envs", all_envs, "comma-separated env names");
   flags.Define("aircraft", "10,15,20,100,1000", "comma-separated aircraft counts M");
   flags.Define("neighbours", "2,4,8,12", "comma-separated neighbour counts N");
+  flags.Define("grid-aircraft", "10,20,100,1000,10000",
+               "aircraft counts M of the spatial grid rows (SA, N = 4), or none");
   flags.Define("pool-envs", "1,16,64,256", "batch sizes of the pool rows, or none");
   flags.Define("cold-kb", "0", "KB of other memory written before each pool step (0: none)");
   if (const std::optional<int> exit = flags.ParseForMain("atcsim-bench-core", argc, argv)) {
@@ -268,7 +279,7 @@ int Main(int argc, char** argv) {
   }
   double budget = 0;
   long long repeats_flag = 0, cold_kb = 0;
-  std::vector<int> counts, neighbours, pool_envs;
+  std::vector<int> counts, neighbours, grid_counts, pool_envs;
   const std::vector<std::string> envs = SplitList(flags.Get("envs"));
   Status s = flags.GetDouble("seconds", &budget);
   if (s.ok() && !(budget > 0 && budget <= 3600)) {
@@ -289,6 +300,9 @@ int Main(int argc, char** argv) {
   if (s.ok() && envs.empty()) s = InvalidField("--envs", flags.Get("envs"), "must not be empty");
   if (s.ok()) s = PositiveIntList(flags, "aircraft", &counts);
   if (s.ok()) s = PositiveIntList(flags, "neighbours", &neighbours);
+  if (s.ok() && flags.Get("grid-aircraft") != "none") {
+    s = PositiveIntList(flags, "grid-aircraft", &grid_counts);
+  }
   if (s.ok() && flags.Get("pool-envs") != "none")
     s = PositiveIntList(flags, "pool-envs", &pool_envs);
   if (!s.ok()) {
@@ -329,6 +343,32 @@ int Main(int argc, char** argv) {
       std::printf("\n");
       std::fflush(stdout);
     }
+  }
+  if (!grid_counts.empty()) {
+    // Both paths in the same run, cell by cell, so the machine's drift reaches both alike.
+    std::printf(
+        "\nspatial grid, SA N=4, one thread: env-steps/s and us per agent-step, all pairs "
+        "against the grid\n  %6s %14s %10s %14s %10s %8s\n",
+        "M", "all pairs", "us/agent", "grid", "us/agent", "speedup");
+    for (int m : grid_counts) {
+      // Per path the best run's env steps and agent-steps per second.
+      double all_pairs[2] = {0, 0}, grid[2] = {0, 0};
+      for (int r = 0; r < repeats; ++r) {
+        for (double* best : {all_pairs, grid}) {
+          double env_rate = 0;
+          const double rate =
+              EnvAgentStepsPerSecond("SA", m, 4, budget, best == grid ? 0 : INT_MAX, &env_rate);
+          if (rate > best[1]) best[0] = env_rate, best[1] = rate;
+        }
+      }
+      failed |= all_pairs[1] <= 0 || grid[1] <= 0;
+      std::printf("  %6d %14.1f %10.3f %14.1f %10.3f %7.2fx\n", m, all_pairs[0], 1e6 / all_pairs[1],
+                  grid[0], 1e6 / grid[1], grid[1] / all_pairs[1]);
+      std::fflush(stdout);
+    }
+    std::printf(
+        "  beside it, BlueSky with conflict detection: 180 ms a step at 1,000 aircraft (measured "
+        "on this VM for issue 32)\n");
   }
   if (!pool_envs.empty()) {
     double created = 0, stepped = 0;

@@ -89,6 +89,12 @@ class Env {
   const std::vector<int>& last_executed() const { return last_executed_; }
   // The last step's reward terms.
   const RewardTerms& last_reward_terms() const { return last_terms_; }
+  // From how many present aircraft on intrusions and neighbours are found through a uniform grid
+  // (the same results either way; tests and benchmarks set it to compare the two paths).
+  void set_grid_min_present(int count) {
+    sim_.set_grid_min_present(count);
+    observer_.set_grid_min_present(count);
+  }
 
  private:
   Env(const EnvConfig& config, std::shared_ptr<const EnvSpec> spec);

@@ -83,7 +83,8 @@ void ObservationBuilder::ScanNearest() {
 }
 
 template <typename KeyOf>
-int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of) {
+int ObservationBuilder::SelectNearest(int observer, int self_index, double grid_x, double grid_y,
+                                      KeyOf key_of) {
   const int n = config_.num_neighbours;
   const int p = static_cast<int>(s_->keys.size());
   double* __restrict keys = s_->keys.data();
@@ -91,6 +92,11 @@ int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of
   int* __restrict best_index = s_->best_index.data();
   int* hint = hint_.data() + static_cast<size_t>(observer) * n;
   const int want = std::min(n, p - (self_index >= 0 ? 1 : 0));
+  if (s_->use_grid) {
+    GridNearest(grid_x, grid_y, self_index, key_of);
+    RememberNeighbours(hint, want);
+    return want;
+  }
 
   // Any n distinct other present aircraft lie within the largest of their keys, so the n nearest
   // do too: when nothing else does, those n are the n nearest. Last step's neighbours usually
@@ -134,12 +140,72 @@ int ObservationBuilder::SelectNearest(int observer, int self_index, KeyOf key_of
     if (self_index >= 0) keys[self_index] = INFINITY;  // never selected
     ScanNearest();
   }
+  RememberNeighbours(hint, want);
+  return want;
+}
+
+void ObservationBuilder::RememberNeighbours(int* hint, int want) {
+  const int n = config_.num_neighbours;
   if (want == n) {
-    for (int r = 0; r < n; ++r) hint[r] = s_->slot[best_index[r]];
+    for (int r = 0; r < n; ++r) hint[r] = s_->slot[s_->best_index[r]];
   } else {
     hint[0] = -1;
   }
-  return want;
+}
+
+template <typename KeyOf>
+void ObservationBuilder::GridNearest(double grid_x, double grid_y, int self_index, KeyOf key_of) {
+  const int n = config_.num_neighbours;
+  const UniformGrid& grid = s_->grid;
+  double* __restrict best_key = s_->best_key.data();
+  int* __restrict best_index = s_->best_index.data();
+  int found = 0;
+  // Ordered by (key, k), as the scan over all k ascending orders them.
+  const auto offer = [&](int k) {
+    const double key = key_of(k);
+    const auto before = [&](int pos) {
+      return key < best_key[pos] || (key == best_key[pos] && k < best_index[pos]);
+    };
+    if (found == n && !before(n - 1)) return;
+    int pos = found < n ? found++ : n - 1;
+    while (pos > 0 && before(pos - 1)) {
+      best_key[pos] = best_key[pos - 1];
+      best_index[pos] = best_index[pos - 1];
+      --pos;
+    }
+    best_key[pos] = key;
+    best_index[pos] = k;
+  };
+  const auto visit = [&](int col, int row) {
+    for (const int* k = grid.begin(col, row); k != grid.end(col, row); ++k) {
+      if (*k != self_index) offer(*k);
+    }
+  };
+  const int cols = grid.cols(), rows = grid.rows();
+  const int col = grid.Col(grid_x), row = grid.Row(grid_y);
+  // Rings of cells around the observer's, outward, until the block visited holds the n nearest:
+  // every point outside it is farther than the block's nearest unvisited edge.
+  for (int r = 0;; ++r) {
+    const int c_lo = col - r, c_hi = col + r, r_lo = row - r, r_hi = row + r;
+    for (int y = std::max(r_lo, 0); y <= std::min(r_hi, rows - 1); ++y) {
+      if (y == r_lo || y == r_hi) {
+        for (int x = std::max(c_lo, 0); x <= std::min(c_hi, cols - 1); ++x) visit(x, y);
+      } else {
+        if (c_lo >= 0) visit(c_lo, y);
+        if (c_hi < cols) visit(c_hi, y);
+      }
+    }
+    if (c_lo <= 0 && r_lo <= 0 && c_hi >= cols - 1 && r_hi >= rows - 1) return;
+    if (found < n) continue;
+    double gap = INFINITY;
+    if (c_lo > 0) gap = std::min(gap, grid_x - (grid.x0() + c_lo * grid.cell()));
+    if (c_hi < cols - 1) gap = std::min(gap, grid.x0() + (c_hi + 1) * grid.cell() - grid_x);
+    if (r_lo > 0) gap = std::min(gap, grid_y - (grid.y0() + r_lo * grid.cell()));
+    if (r_hi < rows - 1) gap = std::min(gap, grid.y0() + (r_hi + 1) * grid.cell() - grid_y);
+    // The margin covers the rounding of the keys and of the cells' edges.
+    gap -= 1e-6;
+    if (gap > 0 && best_key[n - 1] < gap * gap) return;
+  }
 }
 
 void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
@@ -168,6 +234,18 @@ void ObservationBuilder::Build(const Simulator& sim, const DriftCache& drift,
   }
   const bool standard = config_.observation == ObservationKind::kStandard;
   const int n = config_.num_neighbours;
+  s_->use_grid = static_cast<int>(p) >= grid_min_present_;
+  if (s_->use_grid) {
+    // Over the positions the keys measure: now (standard) or after the look-ahead (Badea).
+    const double ahead_h = standard ? 0.0 : config_.badea_lookahead_s / 3600.0;
+    s_->gx.resize(p);
+    s_->gy.resize(p);
+    for (size_t k = 0; k < p; ++k) {
+      s_->gx[k] = s_->px[k] + s_->pvx[k] * ahead_h;
+      s_->gy[k] = s_->py[k] + s_->pvy[k] * ahead_h;
+    }
+    s_->grid.Build(s_->gx.data(), s_->gy.data(), static_cast<int>(p), sim.config().separation_nm);
+  }
   const size_t max_pairs = static_cast<size_t>(m) * n;
   if (standard) {
     for (std::vector<double>* v : {&s_->pair.rx, &s_->pair.ry, &s_->pair.ux, &s_->pair.uy,
@@ -211,7 +289,7 @@ size_t ObservationBuilder::QueueStandard(const Simulator& sim, const DriftCache&
   const double xi = sim.x(i), yi = sim.y(i);
   const double* __restrict px = s_->px.data();
   const double* __restrict py = s_->py.data();
-  const int count = SelectNearest(i, s_->index_of_slot[i], [=](int k) {
+  const int count = SelectNearest(i, s_->index_of_slot[i], xi, yi, [=](int k) {
     const double dx = px[k] - xi, dy = py[k] - yi;
     return dx * dx + dy * dy;
   });
@@ -251,7 +329,8 @@ void ObservationBuilder::BuildBadea(const Simulator& sim, const DriftCache& drif
   const double* __restrict py = s_->py.data();
   const double* __restrict pvx = s_->pvx.data();
   const double* __restrict pvy = s_->pvy.data();
-  const int count = SelectNearest(i, s_->index_of_slot[i], [=](int k) {
+  const double gx = xi + vxi * ahead_h, gy = yi + vyi * ahead_h;
+  const int count = SelectNearest(i, s_->index_of_slot[i], gx, gy, [=](int k) {
     const double ax = px[k] - xi + (pvx[k] - vxi) * ahead_h;
     const double ay = py[k] - yi + (pvy[k] - vyi) * ahead_h;
     return ax * ax + ay * ay;

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "server/core/simulator.h"
+#include "server/core/spatial_grid.h"
 #include "server/env/env_config.h"
 
 namespace atcsim {
@@ -42,12 +43,24 @@ class ObservationBuilder {
   // `drift` must be up to date for the observed slots.
   void Build(const Simulator& sim, const DriftCache& drift, const uint8_t* observe, float* obs);
 
+  // From how many present aircraft on Build finds neighbours through a uniform grid rather than
+  // over all aircraft (default kNeighbourGridMinPresent). The observations are the same either
+  // way; tests and benchmarks set it to compare the two.
+  void set_grid_min_present(int count) { grid_min_present_ = count; }
+
  private:
-  // Sets keys[k] = key_of(k) for every present k and selects the num_neighbours smallest
-  // (k != self_index) by (key, k), ascending, into best_key / best_index; returns how many. Uses
-  // and updates the hint of slot `observer`.
+  // Selects the num_neighbours smallest key_of(k) (k != self_index) by (key, k), ascending, into
+  // best_key / best_index; returns how many. Over all k (setting keys[k] = key_of(k)), using and
+  // updating the hint of slot `observer`; or, with the grid, around (grid_x, grid_y), the
+  // observer's point in the grid's frame, where key_of(k) is the squared distance to k's point.
   template <typename KeyOf>
-  int SelectNearest(int observer, int self_index, KeyOf key_of);
+  int SelectNearest(int observer, int self_index, double grid_x, double grid_y, KeyOf key_of);
+  // SelectNearest's search with the grid: rings of cells outward until no cell left can hold a
+  // nearer point.
+  template <typename KeyOf>
+  void GridNearest(double grid_x, double grid_y, int self_index, KeyOf key_of);
+  // Keeps the selection (of `want` neighbours) as the observer's hint.
+  void RememberNeighbours(int* hint, int want);
   // Insertion scan over keys (self already excluded) into best_key / best_index: the fallback when
   // the hint does not settle the selection.
   void ScanNearest();
@@ -67,6 +80,10 @@ class ObservationBuilder {
     // The selection's result, nearest first.
     std::vector<double> best_key;
     std::vector<int> best_index;
+    // With the grid: each present aircraft's point in it, and the grid over them.
+    bool use_grid = false;
+    std::vector<double> gx, gy;
+    UniformGrid grid;
     // Every (observer, neighbour) pair of one Build as arrays: relative position and velocity,
     // key, the observer's heading, where its block goes, and the finished blocks.
     struct PairQueue {
@@ -85,6 +102,7 @@ class ObservationBuilder {
   // distinct present aircraft bound the nearest ones from above, so last step's list usually
   // turns the selection into a count fused with the key loop.
   std::vector<int> hint_;
+  int grid_min_present_ = kNeighbourGridMinPresent;
 };
 
 }  // namespace atcsim

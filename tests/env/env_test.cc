@@ -1,8 +1,10 @@
 #include "server/env/env.h"
 
 #include <catch2/catch.hpp>
+#include <climits>
 #include <cmath>
 #include <cstring>
+#include <utility>
 
 #include "server/core/rng.h"
 #include "tests/env/env_test_util.h"
@@ -328,6 +330,40 @@ TEST_CASE("Same seed and actions give the same bits, different seeds differ") {
       REQUIRE(std::memcmp(b1.reward.data(), b2.reward.data(), b1.reward.size() * 4) == 0);
     }
     CHECK(e2->episode_over());
+  }
+}
+
+TEST_CASE("The spatial grid gives all pairs' bits in every env") {
+  // At the density of M = 20 in 120 NM, random actions to the end of each episode.
+  for (const std::string& name : EnvNames()) {
+    for (const int m : {40, 150}) {
+      const double side = 120.0 * std::sqrt(m / 20.0);
+      for (uint64_t seed = 0; seed < 4; ++seed) {
+        const auto sized = [&](EnvConfig& c) { c.scenario.sector_size_nm = side; };
+        auto grid = MakeEnv(name, m, 4, TerminationMode::kIndividual, sized);
+        auto all_pairs = MakeEnv(name, m, 4, TerminationMode::kIndividual, sized);
+        grid->set_grid_min_present(0);
+        all_pairs->set_grid_min_present(INT_MAX);
+        OwnedBuffers g(grid->spec()), a(all_pairs->spec());
+        REQUIRE(grid->Reset(seed, g.view()).ok());
+        REQUIRE(all_pairs->Reset(seed, a.view()).ok());
+        Rng rng(seed + 9);
+        std::vector<float> actions(static_cast<size_t>(m) * grid->spec().action_dim);
+        while (!grid->episode_over()) {
+          REQUIRE(std::memcmp(g.obs.data(), a.obs.data(), g.obs.size() * 4) == 0);
+          for (float& v : actions) v = static_cast<float>(rng.Uniform(-1, 1));
+          REQUIRE(grid->Step(actions.data(), g.view()).ok());
+          REQUIRE(all_pairs->Step(actions.data(), a.view()).ok());
+          REQUIRE(std::memcmp(g.reward.data(), a.reward.data(), g.reward.size() * 4) == 0);
+          REQUIRE(g.terminated == a.terminated);
+          REQUIRE(g.truncated == a.truncated);
+          REQUIRE(g.active == a.active);
+        }
+        REQUIRE(std::memcmp(g.obs.data(), a.obs.data(), g.obs.size() * 4) == 0);
+        REQUIRE(all_pairs->episode_over());
+        REQUIRE(grid->metrics().intrusions == all_pairs->metrics().intrusions);
+      }
+    }
   }
 }
 

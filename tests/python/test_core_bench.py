@@ -1,4 +1,4 @@
-"""atcsim-bench-core's pool rows and its steal line (no timing is checked)."""
+"""atcsim-bench-core's grid and pool rows and its steal line (no timing is checked)."""
 
 import itertools
 import os
@@ -12,7 +12,7 @@ from conftest import REPO
 BENCH_CORE = REPO / "build" / "atcsim-bench-core"
 
 POOL_ARGS = ["--envs", "SA", "--aircraft", "20", "--neighbours", "4", "--seconds", "0.05",
-             "--repeats", "1", "--pool-envs", "1,2"]
+             "--repeats", "1", "--pool-envs", "1,2", "--grid-aircraft", "none"]
 
 
 def pool_rows(out):
@@ -64,9 +64,27 @@ def test_heap_per_env_precedes_the_pool_rows():
 
 def test_no_pool_rows_and_no_heap_line_with_pool_envs_none():
     out = subprocess.run([str(BENCH_CORE), "--envs", "SA", "--aircraft", "10", "--neighbours", "2",
-                          "--seconds", "0.02", "--repeats", "1", "--pool-envs", "none"],
+                          "--seconds", "0.02", "--repeats", "1", "--pool-envs", "none",
+                          "--grid-aircraft", "none"],
                          capture_output=True, text=True, check=True, timeout=120).stdout
     assert "pool step" not in out and "heap per env" not in out
+
+
+def test_grid_rows_give_both_paths_for_each_count_before_the_pool_rows():
+    out = subprocess.run([str(BENCH_CORE), *POOL_ARGS[:-1], "10,500"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    lines = out.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("spatial grid"))
+    assert lines[header + 1].split() == ["M", "all", "pairs", "us/agent", "grid", "us/agent",
+                                         "speedup"]
+    rows = [line.split() for line in lines[header + 2:header + 4]]
+    assert [row[0] for row in rows] == ["10", "500"]
+    for row in rows:
+        all_pairs, all_us, grid, grid_us = map(float, row[1:5])
+        assert min(all_pairs, all_us, grid, grid_us) > 0
+        assert abs(float(row[5].rstrip("x")) - all_us / grid_us) < 0.02 * all_us / grid_us
+    assert "BlueSky" in lines[header + 4]
+    assert out.index("spatial grid") < out.index("pool step")
 
 
 def test_the_hosts_steal_comes_last_after_a_gap():
