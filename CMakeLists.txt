@@ -170,7 +170,7 @@ if(ATCSIM_BUILD_TESTS)
   target_link_libraries(atcsim_test_main PUBLIC Catch2::Catch2)
   foreach(name
       core/det_math_test core/rng_test core/scenario_test core/simulator_test core/status_test
-      core/spatial_grid_test
+      core/spatial_grid_test core/state_io_test
       env/priority_filter_test env/env_config_test env/observation_test env/reward_test
       env/env_test env/floor_test env/geometric_test env/mvp_test pool/thread_pool_test pool/pool_test service/affinity_test service/codec_test service/log_test
       service/service_test service/shared_memory_test service/server_test service/curve_test

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <string>
 
 #include "server/core/det_math.h"
 
@@ -200,6 +202,84 @@ int Simulator::CountIntrusionsBruteForce() const {
     }
   }
   return count;
+}
+
+void Simulator::SaveState(StateWriter* out) const {
+  const size_t n = x_.size();
+  for (const Eigen::ArrayXd* a :
+       {&x_, &y_, &exit_x_, &exit_y_, &speed_kt_, &vx_, &vy_, &heading_deg_, &heading_sin_,
+        &heading_cos_, &flown_, &straight_, &moving_}) {
+    out->PutArray(a->data(), n);
+  }
+  out->PutVector(present_);
+  out->PutVector(in_intrusion_);
+  out->PutVector(actions_);
+  out->PutVector(remaining_turn_deg_);
+  out->Put(time_s_);
+  out->Put(substeps_);
+  out->Put<int64_t>(last_intrusions_);
+  out->Put(total_intrusions_);
+}
+
+Status Simulator::LoadState(StateReader* in, int num_aircraft) {
+  const auto bad = [](const std::string& what) {
+    return Status(StatusCode::kInvalidArgument, "simulator state: " + what);
+  };
+  const size_t n = num_aircraft;
+  for (Eigen::ArrayXd* a : {&x_, &y_, &exit_x_, &exit_y_, &speed_kt_, &vx_, &vy_, &heading_deg_,
+                            &heading_sin_, &heading_cos_, &flown_, &straight_, &moving_}) {
+    a->resize(n);
+    if (!in->GetArray(n, a->data())) return bad("an array is short or not of the env's size");
+  }
+  present_.resize(n);
+  in_intrusion_.resize(n);
+  actions_.resize(n);
+  remaining_turn_deg_.resize(n);
+  if (!in->GetArray(n, present_.data()) || !in->GetArray(n, in_intrusion_.data()) ||
+      !in->GetArray(n, actions_.data()) || !in->GetArray(n, remaining_turn_deg_.data())) {
+    return bad("an array is short or not of the env's size");
+  }
+  time_s_ = in->Get<double>();
+  substeps_ = in->Get<int64_t>();
+  const int64_t last = in->Get<int64_t>();
+  total_intrusions_ = in->Get<int64_t>();
+  if (!in->ok()) return bad("it ends early");
+  if (!(std::isfinite(time_s_) && time_s_ >= 0) || substeps_ < 0 || last < 0 ||
+      last > std::numeric_limits<int>::max() || total_intrusions_ < last) {
+    return bad("its clock or intrusion counts are out of range");
+  }
+  last_intrusions_ = static_cast<int>(last);
+  present_list_.clear();
+  for (size_t i = 0; i < n; ++i) {
+    const bool finite = std::isfinite(x_[i]) && std::isfinite(y_[i]) && std::isfinite(exit_x_[i]) &&
+                        std::isfinite(exit_y_[i]) && std::isfinite(vx_[i]) &&
+                        std::isfinite(vy_[i]) && std::isfinite(heading_sin_[i]) &&
+                        std::isfinite(heading_cos_[i]) && std::isfinite(flown_[i]) &&
+                        std::isfinite(straight_[i]) && std::isfinite(remaining_turn_deg_[i]);
+    // Far beyond any episode's reach, and small enough that no square overflows.
+    constexpr double kFar = 1e9, kFast = 1e5;
+    const bool in_range =
+        std::fabs(x_[i]) < kFar && std::fabs(y_[i]) < kFar && std::fabs(exit_x_[i]) < kFar &&
+        std::fabs(exit_y_[i]) < kFar && speed_kt_[i] > 0 && speed_kt_[i] < kFast &&
+        flown_[i] >= 0 && flown_[i] < kFar && straight_[i] >= 0 && straight_[i] < kFar &&
+        std::fabs(remaining_turn_deg_[i]) < kFar && heading_deg_[i] >= 0 && heading_deg_[i] < 360;
+    if (!finite || !in_range) {
+      return bad("aircraft " + std::to_string(i) + " has a non-finite or out-of-range value");
+    }
+    // The derived values are the heading's and speed's, bit for bit, as Rotate sets them.
+    double sin_h, cos_h;
+    detmath::SinCosDeg(heading_deg_[i], &sin_h, &cos_h);
+    if (sin_h != heading_sin_[i] || cos_h != heading_cos_[i] || vx_[i] != speed_kt_[i] * sin_h ||
+        vy_[i] != speed_kt_[i] * cos_h) {
+      return bad("aircraft " + std::to_string(i) + "'s velocity is not its heading's");
+    }
+    if (present_[i] > 1 || in_intrusion_[i] > 1 || moving_[i] != (present_[i] ? 1.0 : 0.0) ||
+        actions_[i] < 0) {
+      return bad("aircraft " + std::to_string(i) + " has inconsistent flags or counts");
+    }
+    if (present_[i]) present_list_.push_back(static_cast<int>(i));
+  }
+  return Status::Ok();
 }
 
 double Simulator::DistanceToExit(int i) const {

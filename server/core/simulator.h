@@ -11,6 +11,7 @@
 
 #include "server/core/scenario.h"
 #include "server/core/spatial_grid.h"
+#include "server/core/state_io.h"
 #include "server/core/status.h"
 
 namespace atcsim {
@@ -122,9 +123,17 @@ class Simulator {
   // than over all pairs (default kIntrusionGridMinPresent). The count and flags are the same
   // either way; tests and benchmarks set it to compare the two.
   void set_grid_min_present(int count) { grid_min_present_ = count; }
+  int grid_min_present() const { return grid_min_present_; }
 
   // The parameters in use.
   const SimConfig& config() const { return config_; }
+
+  // Writes the episode's whole state (not the config, which the snapshot's header identifies).
+  void SaveState(StateWriter* out) const;
+  // Reads a state SaveState wrote for `num_aircraft` aircraft. A short read or a value no
+  // simulator holds fails with INVALID_ARGUMENT naming it and leaves *this partly read, so load
+  // into a copy.
+  Status LoadState(StateReader* in, int num_aircraft);
 
  private:
   void CountIntrusions();

@@ -206,4 +206,152 @@ Status Env::StepValidated(const float* actions, const StepBuffers& out) {
   return Status::Ok();
 }
 
+void Env::SaveState(StateWriter* out) const {
+  out->Put<uint8_t>(started_);
+  out->Put<uint8_t>(episode_over_);
+  out->Put(scenario_.seed);
+  out->Put(scenario_.sector_size_nm);
+  out->Put<uint64_t>(scenario_.aircraft.size());
+  for (const AircraftStart& a : scenario_.aircraft) {
+    for (double v : {a.x, a.y, a.exit_x, a.exit_y, a.speed_kt}) out->Put(v);
+  }
+  sim_.SaveState(out);
+  const EpisodeMetrics& m = metrics_;
+  out->Put(m.seed);
+  out->Put<int32_t>(m.num_aircraft);
+  out->Put(m.intrusions);
+  out->Put(m.actions);
+  out->PutVector(m.actions_per_aircraft);
+  out->Put(m.distance_overhead);
+  out->Put<int32_t>(m.steps);
+  out->Put<int32_t>(m.aircraft_exited);
+  out->Put(m.episode_return);
+  out->Put<uint8_t>(m.terminated);
+  out->Put<uint8_t>(m.truncated);
+  std::vector<int32_t> executed(last_executed_.begin(), last_executed_.end());
+  out->PutVector(executed);
+  const RewardTerms& t = last_terms_;
+  for (double v : {t.intrusion, t.drift, t.turn_size, t.priority, t.action_cost, t.badea}) {
+    out->Put(v);
+  }
+  out->Put<uint64_t>(pending_turns_.size());
+  for (const PendingTurn& turn : pending_turns_) {
+    out->Put(turn.start_step);
+    out->Put<int32_t>(turn.slot);
+    out->Put(turn.degrees);
+  }
+}
+
+Status Env::ReadState(StateReader* in, EnvState* state) const {
+  const auto bad = [](const std::string& what) {
+    return Status(StatusCode::kInvalidArgument, "env state: " + what);
+  };
+  const auto flag = [&](bool* out) {
+    const uint8_t v = in->Get<uint8_t>();
+    *out = v == 1;
+    return v <= 1;
+  };
+  const int m = spec_->num_agents;
+  if (!flag(&state->started) || !flag(&state->episode_over)) return bad("a flag is not 0 or 1");
+  if (!state->started && state->episode_over) return bad("an episode ended before it started");
+  // An env never reset holds no aircraft at all.
+  const int n = state->started ? m : 0;
+  Scenario& scenario = state->scenario;
+  scenario.seed = in->Get<uint64_t>();
+  scenario.sector_size_nm = in->Get<double>();
+  if (in->Get<uint64_t>() != static_cast<uint64_t>(n)) {
+    return bad("the scenario is not of the env's " + std::to_string(n) + " aircraft");
+  }
+  scenario.aircraft.resize(n);
+  for (AircraftStart& a : scenario.aircraft) {
+    for (double* v : {&a.x, &a.y, &a.exit_x, &a.exit_y, &a.speed_kt}) *v = in->Get<double>();
+  }
+  if (!in->ok()) return bad("it ends in the scenario");
+  if (state->started) {
+    Status s = ValidateScenario(scenario, config_.sim.exit_radius_nm);
+    if (!s.ok()) return bad("its scenario: " + s.message());
+  }
+  ATCSIM_RETURN_IF_ERROR(state->sim.LoadState(in, n));
+  EpisodeMetrics& metrics = state->metrics;
+  metrics.seed = in->Get<uint64_t>();
+  metrics.num_aircraft = in->Get<int32_t>();
+  metrics.intrusions = in->Get<int64_t>();
+  metrics.actions = in->Get<int64_t>();
+  const bool counted = in->GetVector(n, &metrics.actions_per_aircraft);
+  metrics.distance_overhead = in->Get<double>();
+  metrics.steps = in->Get<int32_t>();
+  metrics.aircraft_exited = in->Get<int32_t>();
+  metrics.episode_return = in->Get<double>();
+  if (!counted || !flag(&metrics.terminated) || !flag(&metrics.truncated) || !in->ok()) {
+    return bad("its episode metrics are short or a flag is not 0 or 1");
+  }
+  if (metrics.num_aircraft != n || metrics.actions_per_aircraft.size() != static_cast<size_t>(n) ||
+      metrics.intrusions < 0 || metrics.actions < 0 || metrics.steps < 0 ||
+      metrics.aircraft_exited < 0 || metrics.aircraft_exited > n ||
+      !std::isfinite(metrics.distance_overhead) || !std::isfinite(metrics.episode_return) ||
+      metrics.steps > spec_->max_steps) {
+    return bad("its episode metrics are out of range");
+  }
+  std::vector<int32_t> executed;
+  if (!in->GetVector(std::max(n, 1) * static_cast<size_t>(std::max(1, config_.priority_k)),
+                     &executed)) {
+    return bad("its executed slots are short or too many");
+  }
+  state->last_executed.assign(executed.begin(), executed.end());
+  for (int slot : state->last_executed) {
+    if (slot < 0 || slot >= n) return bad("an executed slot is out of range");
+  }
+  RewardTerms& t = state->last_terms;
+  for (double* v : {&t.intrusion, &t.drift, &t.turn_size, &t.priority, &t.action_cost, &t.badea}) {
+    *v = in->Get<double>();
+    if (!std::isfinite(*v)) return bad("a reward term is not finite");
+  }
+  // At most every aircraft's instruction in each of the steps a turn waits.
+  const uint64_t max_pending =
+      static_cast<uint64_t>(n) * (static_cast<uint64_t>(config_.pilot_delay_steps) + 1);
+  const uint64_t pending = in->Get<uint64_t>();
+  if (!in->ok() || pending > max_pending) return bad("its pending turns are short or too many");
+  state->pending_turns.clear();
+  for (uint64_t k = 0; k < pending; ++k) {
+    PendingTurn turn;
+    turn.start_step = in->Get<int64_t>();
+    turn.slot = in->Get<int32_t>();
+    turn.degrees = in->Get<double>();
+    if (!in->ok() || turn.slot < 0 || turn.slot >= n || turn.start_step < 0 ||
+        !std::isfinite(turn.degrees)) {
+      return bad("a pending turn is short or out of range");
+    }
+    state->pending_turns.push_back(turn);
+  }
+  if (in->remaining() != 0) return bad(std::to_string(in->remaining()) + " bytes left over");
+  return Status::Ok();
+}
+
+void Env::PutState(EnvState&& state, const StepBuffers& out) {
+  const int grid_min_present = sim_.grid_min_present();
+  started_ = state.started;
+  episode_over_ = state.episode_over;
+  scenario_ = std::move(state.scenario);
+  sim_ = std::move(state.sim);
+  sim_.set_grid_min_present(grid_min_present);
+  metrics_ = std::move(state.metrics);
+  last_executed_ = std::move(state.last_executed);
+  last_terms_ = state.last_terms;
+  pending_turns_ = std::move(state.pending_turns);
+  const int m = spec_->num_agents;
+  std::fill(out.reward, out.reward + m, 0.0f);
+  std::fill(out.terminated, out.terminated + m, 0);
+  std::fill(out.truncated, out.truncated + m, 0);
+  if (!started_) {
+    std::fill(out.obs, out.obs + static_cast<size_t>(m) * spec_->obs_dim, 0.0f);
+    std::fill(out.active, out.active + m, 0);
+    return;
+  }
+  for (int i = 0; i < m; ++i) was_present_[i] = sim_.present(i) ? 1 : 0;
+  observer_.ForgetNeighbours();
+  drift_.Update(sim_);
+  observer_.Build(sim_, drift_, was_present_.data(), out.obs);
+  for (int i = 0; i < m; ++i) out.active[i] = was_present_[i] && !episode_over_;
+}
+
 }  // namespace atcsim

@@ -42,6 +42,27 @@ struct EpisodeMetrics {
   bool truncated = false;     // the time limit was reached first
 };
 
+// An instructed turn that the pilot has not started yet.
+struct PendingTurn {
+  int64_t start_step;  // the step (metrics().steps) at whose start it begins
+  int slot;
+  double degrees;
+};
+
+// An env's episode as a snapshot holds it: what Env::ReadState reads and checks, and
+// Env::PutState puts into an env of the same config.
+struct EnvState {
+  explicit EnvState(const SimConfig& config) : sim(config) {}
+  bool started = false;
+  bool episode_over = false;
+  Scenario scenario;
+  Simulator sim;
+  EpisodeMetrics metrics;
+  std::vector<int> last_executed;
+  RewardTerms last_terms;
+  std::deque<PendingTurn> pending_turns;
+};
+
 // A single environment; not thread-safe, but distinct instances may run on distinct threads.
 class Env {
  public:
@@ -89,6 +110,18 @@ class Env {
   const std::vector<int>& last_executed() const { return last_executed_; }
   // The last step's reward terms.
   const RewardTerms& last_reward_terms() const { return last_terms_; }
+  // Writes the env's whole state: whether it started, its scenario, simulator, episode counters
+  // and the turns its pilots have yet to start. The priority filter and the observations keep
+  // no state of their own; the drift is recomputed from the simulator.
+  void SaveState(StateWriter* out) const;
+  // Reads what SaveState wrote into *state and checks it against this env's spec; a short read
+  // or a value no env of this spec holds fails with INVALID_ARGUMENT naming it. Changes nothing.
+  Status ReadState(StateReader* in, EnvState* state) const;
+  // Puts a state ReadState accepted into the env, and writes what a step would have left:
+  // observations of the present aircraft (zeros elsewhere), zero rewards and flags, and active
+  // for the aircraft present while the episode runs.
+  void PutState(EnvState&& state, const StepBuffers& out);
+
   // From how many present aircraft on intrusions and neighbours are found through a uniform grid
   // (the same results either way; tests and benchmarks set it to compare the two paths).
   void set_grid_min_present(int count) {
@@ -101,13 +134,6 @@ class Env {
   void ExecuteTurn(int slot, float action, StepEvents* events);
   // With a pilot delay: starts the turns instructed pilot_delay_steps steps ago.
   void StartDueTurns();
-
-  // An instructed turn that the pilot has not started yet.
-  struct PendingTurn {
-    int64_t start_step;  // the step (metrics().steps) at whose start it begins
-    int slot;
-    double degrees;
-  };
 
   const EnvConfig config_;
   const std::shared_ptr<const EnvSpec> spec_;  // shared by the envs of one CreateMany

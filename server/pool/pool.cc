@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <sstream>
 #include <utility>
 
 #include "server/core/rng.h"
@@ -13,6 +14,20 @@ namespace {
 
 // Advances an env's seed sequence; a fixed odd constant keeps it away from the set seeds' words.
 uint64_t NextInSequence(uint64_t seed) { return Mix64(seed ^ 0xA7C5'1A11'5EED'0001ULL); }
+
+// Snapshot bytes: this tag, the format version, the env's name, agents and every config
+// parameter, the seed of its next automatic episode, the env's own state, and last a checksum
+// of everything before it.
+constexpr std::string_view kStateTag = "atcsim.env_state";
+constexpr uint32_t kStateVersion = 1;
+
+// FNV-1a, 64-bit: catches damaged bytes (a snapshot is not secured against forgery; the values
+// are checked one by one anyway).
+uint64_t Checksum(std::string_view bytes) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (unsigned char c : bytes) h = (h ^ c) * 0x100000001b3ULL;
+  return h;
+}
 
 // Envs per thread below which a batch is stepped on fewer threads (thread hand-off costs more
 // than a few env steps).
@@ -98,9 +113,14 @@ void Pool::WriteState(size_t b, const Env& env, const BatchView& out) const {
   const int a = spec().num_agents;
   const Simulator& sim = env.sim();
   uint8_t* present = out.present + b * a;
+  double* s = with_state_ ? out.state + b * a * 4 : nullptr;
+  if (!env.started()) {  // restored from a snapshot of an env never reset: no aircraft yet
+    std::fill_n(present, a, 0);
+    if (s != nullptr) std::fill_n(s, a * 4, 0.0);
+    return;
+  }
   for (int i = 0; i < a; ++i) present[i] = sim.present(i) ? 1 : 0;
   if (!with_state_) return;
-  double* s = out.state + b * a * 4;
   for (int i = 0; i < a; ++i, s += 4) {
     s[0] = sim.x(i);
     s[1] = sim.y(i);
@@ -258,6 +278,160 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
     if (out.autoreset[b]) episodes->push_back({ids[b], true, closed[b]});
     if (finished[b]) episodes->push_back({ids[b], false, envs_[ids[b]]->metrics()});
   }
+  return Status::Ok();
+}
+
+Status Pool::GetState(const std::vector<uint32_t>& env_ids, std::vector<std::string>* out) const {
+  std::vector<uint32_t> ids;
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
+  const std::vector<std::pair<std::string, double>> params = ListConfigParams(config());
+  out->clear();
+  for (uint32_t id : ids) {
+    StateWriter w;
+    w.PutString(kStateTag);
+    w.Put(kStateVersion);
+    w.PutString(spec().env_name);
+    w.Put<int32_t>(spec().num_agents);
+    w.Put<uint8_t>(config().termination == TerminationMode::kGlobal);
+    w.Put<uint64_t>(params.size());
+    for (const auto& [name, value] : params) {
+      w.PutString(name);
+      w.Put(value);
+    }
+    w.Put(next_seeds_[id]);
+    envs_[id]->SaveState(&w);
+    w.Put(Checksum(w.bytes()));
+    out->push_back(std::move(w.bytes()));
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+// Reads a snapshot's tag and format version.
+Status ReadStateTag(StateReader* in) {
+  const std::string_view tag = kStateTag;
+  std::string name;
+  if (!in->GetString(tag.size(), &name) || name != tag) {
+    return Status(StatusCode::kInvalidArgument,
+                  "not an atcsim env snapshot (Pool.get_state's bytes)");
+  }
+  const uint32_t version = in->Get<uint32_t>();
+  if (version != kStateVersion) {
+    return Status(StatusCode::kInvalidArgument,
+                  "a snapshot of format version " + std::to_string(version) +
+                      "; this server reads version " + std::to_string(kStateVersion));
+  }
+  return Status::Ok();
+}
+
+// Reads the rest of a snapshot's header, checking it is one of `env` with `params` (the config
+// of the pool it goes into); the message names what differs.
+Status ReadStateConfig(StateReader* in, const Env& env,
+                       const std::vector<std::pair<std::string, double>>& params,
+                       uint64_t* next_seed) {
+  const auto bad = [](const std::string& what) {
+    return Status(StatusCode::kInvalidArgument, what);
+  };
+  std::string name;
+  in->GetString(16, &name);
+  const int32_t agents = in->Get<int32_t>();
+  if (!in->ok()) return bad("damaged: it ends in its header");
+  const std::string pool_env =
+      env.spec().env_name + " with " + std::to_string(env.spec().num_agents) + " aircraft";
+  if (name != env.spec().env_name || agents != env.spec().num_agents) {
+    return bad("a snapshot of " + name + " with " + std::to_string(agents) +
+               " aircraft; this pool is " + pool_env);
+  }
+  const bool global = env.config().termination == TerminationMode::kGlobal;
+  const auto mode = [](bool is_global) { return is_global ? "global" : "individual"; };
+  const uint8_t snapshot_global = in->Get<uint8_t>();
+  if (snapshot_global != global) {
+    return bad(std::string("a snapshot of another config: termination is ") +
+               (snapshot_global > 1 ? "unknown" : mode(snapshot_global)) + " there and " +
+               mode(global) + " in this pool");
+  }
+  if (in->Get<uint64_t>() != params.size()) return bad("a snapshot of another config version");
+  for (const auto& [param, value] : params) {
+    std::string got;
+    const bool read = in->GetString(64, &got);
+    const double got_value = in->Get<double>();
+    if (!read || got != param) return bad("a snapshot of another config version");
+    // Compared as bits: the config must be the same, not close.
+    if (std::memcmp(&got_value, &value, sizeof value) != 0) {
+      std::ostringstream what;
+      what << "a snapshot of another config: " << param << " is " << got_value << " there and "
+           << value << " in this pool";
+      return bad(what.str());
+    }
+  }
+  *next_seed = in->Get<uint64_t>();
+  if (!in->ok()) return bad("damaged: it ends in its header");
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status Pool::SetState(const std::vector<uint32_t>& env_ids,
+                      const std::vector<std::string_view>& states, ThreadPool* threads,
+                      const BatchView& out) {
+  std::vector<uint32_t> ids;
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
+  const size_t n = ids.size();
+  if (states.size() != n) {
+    return InvalidField("states.size", states.size(),
+                        "must equal the number of env ids " + std::to_string(n));
+  }
+  const std::vector<std::pair<std::string, double>> params = ListConfigParams(config());
+  // Every snapshot read and checked before any env changes.
+  std::vector<EnvState> read;
+  std::vector<uint64_t> next_seeds(n);
+  read.reserve(n);
+  for (size_t b = 0; b < n; ++b) {
+    const std::string field = "states[" + std::to_string(b) + "]";
+    const std::string_view bytes = states[b];
+    Status s = Status::Ok();
+    read.emplace_back(config().sim);
+    if (bytes.size() < sizeof(uint64_t)) {
+      s = Status(StatusCode::kInvalidArgument,
+                 "not an atcsim env snapshot (Pool.get_state's bytes)");
+    } else {
+      const std::string_view body = bytes.substr(0, bytes.size() - sizeof(uint64_t));
+      uint64_t checksum;
+      std::memcpy(&checksum, bytes.data() + body.size(), sizeof checksum);
+      StateReader in(body);
+      // What the bytes are first, then whether they are damaged, then whose they are.
+      s = ReadStateTag(&in);
+      if (s.ok() && Checksum(body) != checksum) {
+        s = Status(StatusCode::kInvalidArgument, "damaged: its checksum does not match");
+      }
+      if (s.ok()) s = ReadStateConfig(&in, *envs_[ids[b]], params, &next_seeds[b]);
+      if (s.ok()) s = envs_[ids[b]]->ReadState(&in, &read.back());
+    }
+    if (!s.ok()) {
+      return Status(StatusCode::kInvalidArgument,
+                    field + " (env " + std::to_string(ids[b]) + "): " + s.message(), field);
+    }
+  }
+  std::fill_n(out.autoreset, n, 0);
+  threads->ParallelFor(static_cast<int>(n), kMinEnvsPerThread, [&](int begin, int end) {
+    for (int b = begin; b < end; ++b) {
+      envs_[ids[b]]->PutState(std::move(read[b]), ViewFor(b, out));
+      WriteState(b, *envs_[ids[b]], out);
+    }
+  });
+  for (size_t b = 0; b < n; ++b) next_seeds_[ids[b]] = next_seeds[b];
+  return Status::Ok();
+}
+
+Status Pool::SetState(const std::vector<uint32_t>& env_ids,
+                      const std::vector<std::string_view>& states, ThreadPool* threads,
+                      BatchResult* out) {
+  BatchResult& next = spare_;
+  const BatchView view = Prepare(BatchSize(env_ids), &next);
+  ATCSIM_RETURN_IF_ERROR(SetState(env_ids, states, threads, view));
+  ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &next.env_ids));
+  std::swap(next, *out);
   return Status::Ok();
 }
 

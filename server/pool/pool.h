@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "server/env/env.h"
@@ -105,6 +106,22 @@ class Pool {
                BatchResult* out);
   Status Step(const std::vector<uint32_t>& env_ids, const float* actions, size_t num_actions,
               ThreadPool* threads, BatchResult* out);
+
+  // Snapshots of the given envs (empty: all), one per env in order: opaque versioned bytes
+  // holding the env's whole state, the seed of its next automatic episode, and the config it
+  // belongs to (docs/decisions.md, Snapshots).
+  Status GetState(const std::vector<uint32_t>& env_ids, std::vector<std::string>* out) const;
+
+  // Puts snapshots, one per env id (empty: all), into the given envs of this or another pool of
+  // the same config: each then steps as the env it was taken from did, bit for bit. Writes into
+  // `out` what each env's last step left (Env::PutState), autoreset 0. All-or-nothing: bytes
+  // that are not a snapshot, of another format version or config, or damaged are refused
+  // naming their place ("states[b]"), and no env changes.
+  Status SetState(const std::vector<uint32_t>& env_ids, const std::vector<std::string_view>& states,
+                  ThreadPool* threads, const BatchView& out);
+  // SetState into a BatchResult's own arrays; a refused call leaves *out as it was.
+  Status SetState(const std::vector<uint32_t>& env_ids, const std::vector<std::string_view>& states,
+                  ThreadPool* threads, BatchResult* out);
 
   // Writes the joint actions [B, A, action_dim] the named server-side policy (PolicyNames())
   // takes now in the given envs (empty: all). Every env must have an episode in progress.

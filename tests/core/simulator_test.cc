@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <climits>
 #include <cmath>
+#include <cstring>
 #include <utility>
 
 #include "server/core/rng.h"
@@ -278,6 +279,64 @@ TEST_CASE("The grid counts the same intrusions and flags as all pairs") {
     REQUIRE(grid.total_intrusions() == all_pairs.total_intrusions());
     if (trial % 10 == 0)
       REQUIRE(grid.CountIntrusionsBruteForce() == all_pairs.CountIntrusionsBruteForce());
+  }
+}
+
+TEST_CASE("A saved state loads to the same bits and steps alike") {
+  ScenarioConfig c;
+  c.num_aircraft = 12;
+  Scenario s;
+  REQUIRE(GenerateScenario(c, 4, &s).ok());
+  SimConfig config;
+  config.turn_rate_deg_s = 3;  // turns still under way are part of the state
+  Simulator sim(config);
+  REQUIRE(sim.Reset(s).ok());
+  Rng rng(2);
+  for (int k = 0; k < 40; ++k) {
+    for (int i : sim.present_list()) {
+      if (rng.NextUnit() < 0.1) sim.Turn(i, rng.Uniform(-22.5, 22.5));
+    }
+    sim.Advance();
+  }
+  StateWriter saved;
+  sim.SaveState(&saved);
+  Simulator copy(config);
+  StateReader in(saved.bytes());
+  REQUIRE(copy.LoadState(&in, 12).ok());
+  CHECK(in.remaining() == 0);
+  StateWriter again;
+  copy.SaveState(&again);
+  CHECK(again.bytes() == saved.bytes());
+  CHECK(copy.present_list() == sim.present_list());
+  for (int k = 0; k < 200; ++k) {
+    REQUIRE(copy.Advance() == sim.Advance());
+    for (int i = 0; i < 12; ++i) REQUIRE(copy.x(i) == sim.x(i));
+  }
+  CHECK(copy.DistanceOverhead() == sim.DistanceOverhead());
+
+  SECTION("a state of another size, or cut short, is refused") {
+    StateReader other(saved.bytes());
+    CHECK_THAT(copy.LoadState(&other, 11).message(), Catch::Contains("not of the env's size"));
+    const std::string cut = saved.bytes().substr(0, saved.bytes().size() - 3);
+    StateReader short_read(cut);
+    CHECK_THAT(copy.LoadState(&short_read, 12).message(), Catch::Contains("ends early"));
+  }
+  SECTION("values no simulator holds are refused, naming the aircraft") {
+    // Arrays are a 64-bit length and 12 doubles each: x first, the heading the eighth.
+    const auto with = [&](size_t array, double value) {
+      std::string bytes = saved.bytes();
+      std::memcpy(&bytes[array * (8 + 8 * 12) + 8], &value, 8);
+      return bytes;
+    };
+    const std::string nan_x = with(0, NAN), turned = with(7, 91.0), far = with(1, 2e9);
+    for (const std::string* bytes : {&nan_x, &turned, &far}) {
+      StateReader bad(*bytes);
+      const Status status = copy.LoadState(&bad, 12);
+      CHECK(status.code() == StatusCode::kInvalidArgument);
+      CHECK_THAT(status.message(), Catch::Contains("aircraft 0"));
+    }
+    StateReader turned_in(turned);
+    CHECK_THAT(copy.LoadState(&turned_in, 12).message(), Catch::Contains("not its heading's"));
   }
 }
 

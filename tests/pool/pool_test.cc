@@ -396,5 +396,215 @@ TEST_CASE("Every call writes every output, so a fresh reply blob needs no zeroin
   }
 }
 
+namespace snapshot_test {
+
+// Digest of one BatchResult's outputs, episodes included.
+uint64_t Digest(const BatchResult& r) {
+  uint64_t h = 1469598103934665603ULL;
+  auto mix = [&h](const void* p, size_t bytes) {
+    const unsigned char* c = static_cast<const unsigned char*>(p);
+    for (size_t i = 0; i < bytes; ++i) h = (h ^ c[i]) * 1099511628211ULL;
+  };
+  mix(r.obs.data(), r.obs.size() * 4);
+  mix(r.reward.data(), r.reward.size() * 4);
+  mix(r.terminated.data(), r.terminated.size());
+  mix(r.truncated.data(), r.truncated.size());
+  mix(r.active.data(), r.active.size());
+  mix(r.present.data(), r.present.size());
+  mix(r.autoreset.data(), r.autoreset.size());
+  for (const FinishedEpisode& e : r.episodes) {
+    mix(&e.env_id, 4);
+    mix(&e.metrics.seed, 8);
+    mix(&e.metrics.intrusions, 8);
+    mix(&e.metrics.actions, 8);
+    mix(&e.metrics.episode_return, 8);
+    mix(&e.metrics.distance_overhead, 8);
+  }
+  return h;
+}
+
+std::vector<std::string_view> Views(const std::vector<std::string>& states) {
+  return {states.begin(), states.end()};
+}
+
+// Steps the named envs of two pools with the same random actions, comparing every output.
+void StepAlike(Pool* a, const std::vector<uint32_t>& ids_a, ThreadPool* threads_a, Pool* b,
+               const std::vector<uint32_t>& ids_b, ThreadPool* threads_b, int steps,
+               uint64_t seed) {
+  Rng rng(seed);
+  const size_t n = ids_a.size() * a->spec().num_agents * a->spec().action_dim;
+  std::vector<float> actions(n);
+  BatchResult ra, rb;
+  for (int s = 0; s < steps; ++s) {
+    for (float& v : actions) v = static_cast<float>(rng.Uniform(-1, 1));
+    REQUIRE(a->Step(ids_a, actions.data(), n, threads_a, &ra).ok());
+    REQUIRE(b->Step(ids_b, actions.data(), n, threads_b, &rb).ok());
+    REQUIRE(ra.episodes.size() == rb.episodes.size());
+    // The envs' ids differ between the pools; everything else must not.
+    for (size_t k = 0; k < ra.episodes.size(); ++k) rb.episodes[k].env_id = ra.episodes[k].env_id;
+    REQUIRE(Digest(ra) == Digest(rb));
+  }
+}
+
+}  // namespace snapshot_test
+
+TEST_CASE("A restored env steps as the original, in another pool on other threads") {
+  using namespace snapshot_test;
+  const auto delayed = [](EnvConfig c) {
+    c.pilot_delay_steps = 2;  // turns in flight between instruction and start
+    c.sim.turn_rate_deg_s = 3;
+    return c;
+  };
+  for (const EnvConfig& config :
+       {Config("SA", 10), Config("PA", 12), Config("RE", 8), delayed(Config("SA", 10))}) {
+    ThreadPool one(1), two(2);
+    std::unique_ptr<Pool> original, copy;
+    REQUIRE(Pool::Create(config, 6, {}, 5, true, &original).ok());
+    REQUIRE(Pool::Create(config, 3, {}, 99, true, &copy).ok());
+    BatchResult r;
+    REQUIRE(original->Reset({}, ResetSpec{}, &one, &r).ok());
+    REQUIRE(copy->Reset({}, ResetSpec{}, &two, &r).ok());
+    // Into the middle of an episode (and, for some envs, past its end and an autoreset).
+    Rng rng(7);
+    std::vector<float> actions(6 * config.scenario.num_aircraft * config.action_dim());
+    BatchResult last;
+    for (int s = 0; s < 40; ++s) {
+      for (float& v : actions) v = static_cast<float>(rng.Uniform(-1, 1));
+      REQUIRE(original->Step({}, actions.data(), actions.size(), &one, &last).ok());
+    }
+    std::vector<std::string> states;
+    REQUIRE(original->GetState({4, 1, 2}, &states).ok());
+    REQUIRE(states.size() == 3);
+    BatchResult restored;
+    REQUIRE(copy->SetState({0, 1, 2}, Views(states), &two, &restored).ok());
+    SECTION("what it writes is the original's last step, as a step writes it") {
+      const size_t a = config.scenario.num_aircraft, d = original->spec().obs_dim;
+      for (size_t b = 0; b < 3; ++b) {
+        const size_t from = std::vector<size_t>{4, 1, 2}[b];
+        for (size_t i = 0; i < a; ++i) {
+          const bool present = last.present[from * a + i];
+          REQUIRE(restored.present[b * a + i] == present);
+          REQUIRE(restored.active[b * a + i] == present);
+          REQUIRE(restored.reward[b * a + i] == 0.0f);
+          if (present) {
+            REQUIRE(std::memcmp(&restored.obs[(b * a + i) * d], &last.obs[(from * a + i) * d],
+                                d * 4) == 0);
+          }
+        }
+        REQUIRE(std::memcmp(&restored.state[b * a * 4], &last.state[from * a * 4], a * 32) == 0);
+      }
+    }
+    SECTION("stepping both gives the same bits, autoresets and episodes included") {
+      StepAlike(original.get(), {4, 1, 2}, &one, copy.get(), {0, 1, 2}, &two, 400, 11);
+    }
+    SECTION("snapshots of the copy are the original's bytes") {
+      std::vector<std::string> again;
+      REQUIRE(copy->GetState({0, 1, 2}, &again).ok());
+      REQUIRE(again == states);
+    }
+  }
+}
+
+TEST_CASE("An env saved after its episode ended autoresets to the same next scenario") {
+  using namespace snapshot_test;
+  ThreadPool threads(1);
+  std::unique_ptr<Pool> original, copy;
+  REQUIRE(Pool::Create(Config("SA", 6), 1, {}, 3, false, &original).ok());
+  REQUIRE(Pool::Create(Config("SA", 6), 1, {}, 4, false, &copy).ok());
+  BatchResult r;
+  REQUIRE(original->Reset({}, ResetSpec{}, &threads, &r).ok());
+  std::vector<float> none(6 * 2, 0.0f);
+  for (int k = 0; k < 6; ++k) none[2 * k] = -1.0f;  // no priority: no instruction
+  while (!original->env(0).episode_over()) {
+    REQUIRE(original->Step({}, none.data(), none.size(), &threads, &r).ok());
+  }
+  std::vector<std::string> states;
+  REQUIRE(original->GetState({}, &states).ok());
+  REQUIRE(copy->SetState({}, Views(states), &threads, &r).ok());
+  CHECK(std::count(r.active.begin(), r.active.end(), 1) == 0);
+  CHECK(copy->env(0).episode_over());
+  StepAlike(original.get(), {0}, &threads, copy.get(), {0}, &threads, 5, 1);
+  CHECK(copy->env(0).metrics().seed == original->env(0).metrics().seed);
+}
+
+TEST_CASE("A snapshot of an env never reset restores one that must be reset") {
+  using namespace snapshot_test;
+  ThreadPool threads(1);
+  std::unique_ptr<Pool> fresh, used;
+  REQUIRE(Pool::Create(Config("PL5", 5), 2, {}, 8, false, &fresh).ok());
+  REQUIRE(Pool::Create(Config("PL5", 5), 2, {}, 9, false, &used).ok());
+  BatchResult r;
+  REQUIRE(used->Reset({}, ResetSpec{}, &threads, &r).ok());
+  std::vector<std::string> states;
+  REQUIRE(fresh->GetState({1}, &states).ok());
+  REQUIRE(used->SetState({0}, Views(states), &threads, &r).ok());
+  CHECK_FALSE(used->env(0).started());
+  CHECK(std::count(r.obs.begin(), r.obs.end(), 0.0f) == static_cast<long>(r.obs.size()));
+  std::vector<float> actions(5, 0.0f);
+  CHECK(used->Step({0}, actions.data(), actions.size(), &threads, &r).code() ==
+        StatusCode::kFailedPrecondition);
+  // Its seed sequence came along: the next reset plays the fresh env's first scenario.
+  REQUIRE(used->Reset({0}, ResetSpec{}, &threads, &r).ok());
+  REQUIRE(fresh->Reset({1}, ResetSpec{}, &threads, &r).ok());
+  CHECK(used->env(0).scenario().seed == fresh->env(1).scenario().seed);
+}
+
+TEST_CASE("Snapshots that do not fit are refused by place and change nothing") {
+  using namespace snapshot_test;
+  ThreadPool threads(1);
+  std::unique_ptr<Pool> pool;
+  REQUIRE(Pool::Create(Config("SA", 8), 2, {}, 1, false, &pool).ok());
+  BatchResult r;
+  REQUIRE(pool->Reset({}, ResetSpec{}, &threads, &r).ok());
+  std::vector<std::string> good, before, after;
+  REQUIRE(pool->GetState({}, &good).ok());
+  before = good;
+  const auto refused = [&](std::vector<std::string> states, const std::string& words) {
+    const Status s = pool->SetState({}, Views(states), &threads, &r);
+    CHECK(s.code() == StatusCode::kInvalidArgument);
+    CHECK_THAT(s.message(), Catch::Contains(words));
+    REQUIRE(pool->GetState({}, &after).ok());
+    CHECK(after == before);
+    return s;
+  };
+  const auto other = [&](EnvConfig config, TerminationMode mode = TerminationMode::kIndividual) {
+    config.termination = mode;
+    std::unique_ptr<Pool> p;
+    REQUIRE(Pool::Create(config, 1, {}, 1, false, &p).ok());
+    std::vector<std::string> s;
+    REQUIRE(p->GetState({}, &s).ok());
+    return s[0];
+  };
+  SECTION("a count that is not the ids'") {
+    CHECK(refused({good[0]}, "states.size").field() == "states.size");
+  }
+  SECTION("bytes that are no snapshot, the second named") {
+    CHECK(refused({good[0], "hello"}, "not an atcsim env snapshot").field() == "states[1]");
+    refused({good[0], ""}, "states[1] (env 1)");
+  }
+  SECTION("another format version") {
+    std::string v = good[1];
+    v[8 + 16] = 7;  // the version follows the tag's length and characters
+    refused({good[0], v}, "format version 7; this server reads version 1");
+  }
+  SECTION("damaged bytes anywhere, or cut short") {
+    for (size_t at : {size_t{40}, good[1].size() / 2, good[1].size() - 1}) {
+      std::string d = good[1];
+      d[at] ^= 0x10;
+      refused({good[0], d}, "damaged");
+    }
+    refused({good[0], good[1].substr(0, good[1].size() - 9)}, "damaged");
+  }
+  SECTION("another env, aircraft count, termination or parameter, named") {
+    refused({good[0], other(Config("PA", 8))}, "a snapshot of PA with 8 aircraft; this pool is SA");
+    refused({other(Config("SA", 9)), good[1]}, "SA with 9 aircraft");
+    refused({good[0], other(Config("SA", 8), TerminationMode::kGlobal)},
+            "termination is global there and individual in this pool");
+    EnvConfig drift = Config("SA", 8);
+    drift.reward.drift = -0.3;
+    refused({good[0], other(drift)}, "reward.drift is -0.3 there");
+  }
+}
+
 }  // namespace
 }  // namespace atcsim
