@@ -47,6 +47,10 @@ const char* BodyName(v2::Request::BodyCase body) {
       return "stats";
     case v2::Request::kPolicy:
       return "policy";
+    case v2::Request::kGetState:
+      return "get_state";
+    case v2::Request::kSetState:
+      return "set_state";
     case v2::Request::BODY_NOT_SET:
       break;
   }
@@ -158,7 +162,7 @@ const std::string& Service::Handle(const std::string& client, FrameBytes header,
              : Status(StatusCode::kProtocol, std::string("a ") + BodyName(request->body_case()) +
                                                  " request is one frame; it had a second"));
   }
-  const bool batch = step || request->has_reset();
+  const bool batch = step || request->has_reset() || request->has_set_state();
   if (unsent_reply_bytes > options_.max_unsent_reply_bytes && batch) {
     // Memory, not fairness: a client that sends steps without reading the replies would
     // otherwise make the server hold every reply until it runs out of memory.
@@ -171,8 +175,9 @@ const std::string& Service::Handle(const std::string& client, FrameBytes header,
                    " (--max-unsent-reply-bytes): read them before stepping or resetting again"));
   }
   if (request->has_reply_slot() && !batch) {
-    return ErrorResponse(request_id, InvalidField("reply_slot", request->reply_slot(),
-                                                  "is for reset and step requests only"));
+    return ErrorResponse(request_id,
+                         InvalidField("reply_slot", request->reply_slot(),
+                                      "is for reset, step and set_state requests only"));
   }
   auto* response = google::protobuf::Arena::CreateMessage<v2::Response>(&arena_);
   response->set_request_id(request_id);
@@ -280,8 +285,8 @@ Status Service::Dispatch(const std::string& client, const v2::Request& request,
       v2::HelloResponse* out = response->mutable_hello();
       out->set_protocol_version(kProtocolVersion);
       out->set_server_version(kServerVersion);
-      for (const char* c :
-           {"autoreset", "scenario_sets", "state", "params", "shared_memory", "policies"}) {
+      for (const char* c : {"autoreset", "scenario_sets", "state", "params", "shared_memory",
+                            "policies", "snapshots"}) {
         out->add_capabilities(c);
       }
       for (const std::string& name : EnvNames()) out->add_env_names(name);
@@ -309,12 +314,27 @@ Status Service::Dispatch(const std::string& client, const v2::Request& request,
       return Status::Ok();
     case v2::Request::kPolicy:
       return HandlePolicy(client, request.policy(), now_s, response->mutable_policy());
+    case v2::Request::kGetState: {
+      PoolEntry* entry;
+      ATCSIM_RETURN_IF_ERROR(FindPool(client, request.get_state().pool_id(), &entry));
+      entry->last_used_s = now_s;
+      const std::vector<uint32_t> ids(request.get_state().env_ids().begin(),
+                                      request.get_state().env_ids().end());
+      std::vector<std::string> states;
+      ATCSIM_RETURN_IF_ERROR(entry->pool->GetState(ids, &states));
+      v2::GetStateResponse* out = response->mutable_get_state();
+      for (std::string& state : states) *out->add_states() = std::move(state);
+      return Status::Ok();
+    }
+    case v2::Request::kSetState:
+      return HandleSetState(client, request.set_state(), slot, now_s,
+                            response->mutable_set_state());
     case v2::Request::BODY_NOT_SET:
       break;
   }
   return Status(StatusCode::kProtocol,
                 "the request has no body (hello, make, reset, step, "
-                "close, stats or policy)");
+                "close, stats, policy, get_state or set_state)");
 }
 
 Status Service::HandleReset(const std::string& client, const v2::ResetRequest& req,
@@ -365,6 +385,27 @@ Status Service::HandleStep(const std::string& client, const v2::StepRequest& req
   const size_t slots = envs * entry->pool->spec().num_agents;
   for (size_t k = 0; k < slots; ++k) agent_steps_ += view.active[k];
   FinishBatch(*entry, reply_slot, envs, entry->episodes, out);
+  return Status::Ok();
+}
+
+Status Service::HandleSetState(const std::string& client, const v2::SetStateRequest& req,
+                               std::optional<uint32_t> reply_slot, double now_s, v2::Batch* out) {
+  PoolEntry* entry;
+  ATCSIM_RETURN_IF_ERROR(FindPool(client, req.pool_id(), &entry));
+  entry->last_used_s = now_s;
+  const std::vector<uint32_t> ids(req.env_ids().begin(), req.env_ids().end());
+  ATCSIM_RETURN_IF_ERROR(CheckReplySlot(reply_slot, *entry));
+  ATCSIM_RETURN_IF_ERROR(entry->pool->CheckEnvIds(ids));
+  const size_t envs = entry->pool->BatchSize(ids);
+  if (static_cast<size_t>(req.states_size()) != envs) {
+    // Before a blob is sized for the ids.
+    return InvalidField("states.size", req.states_size(),
+                        "must equal the number of env ids " + std::to_string(envs));
+  }
+  const std::vector<std::string_view> states(req.states().begin(), req.states().end());
+  const BatchView view = BlobFor(*entry, reply_slot, envs);
+  ATCSIM_RETURN_IF_ERROR(entry->pool->SetState(ids, states, &threads_, view));
+  FinishBatch(*entry, reply_slot, envs, no_episodes_, out);
   return Status::Ok();
 }
 

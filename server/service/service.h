@@ -119,6 +119,8 @@ class Service {
   Status HandleStep(const std::string& client, const v2::StepRequest& req,
                     const FrameBytes& actions, std::optional<uint32_t> reply_slot, double now_s,
                     v2::Batch* out);
+  Status HandleSetState(const std::string& client, const v2::SetStateRequest& req,
+                        std::optional<uint32_t> reply_slot, double now_s, v2::Batch* out);
   Status HandlePolicy(const std::string& client, const v2::PolicyRequest& req, double now_s,
                       v2::PolicyResponse* out);
   Status FindPool(const std::string& client, uint64_t pool_id, PoolEntry** entry);

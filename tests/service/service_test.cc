@@ -263,6 +263,90 @@ TEST_CASE("A policy request returns the server-side policy's actions and changes
   CHECK(Step(&service, step, actions).blob == after_policy);
 }
 
+TEST_CASE("get_state and set_state move envs between pools, and refuse what does not fit") {
+  Service service(ServiceOptions{});
+  CHECK(Advertises(&service, "snapshots"));
+  const uint64_t from = Call(&service, MakeRequest("SA", 6, 3)).make().pool_id();
+  const uint64_t to = Call(&service, MakeRequest("SA", 6, 2)).make().pool_id();
+  for (uint64_t pool : {from, to}) {
+    v2::Request reset = NewRequest();
+    reset.mutable_reset()->set_pool_id(pool);
+    REQUIRE(Call(&service, reset).status().code() == v2::OK);
+  }
+  v2::Request step_from = NewRequest();
+  step_from.mutable_step()->set_pool_id(from);
+  const std::string turns = ActionsFrame(3, 6, 2, 0.5f);
+  for (int k = 0; k < 3; ++k)
+    REQUIRE(Step(&service, step_from, turns).response.status().code() == v2::OK);
+
+  v2::Request get = NewRequest();
+  get.mutable_get_state()->set_pool_id(from);
+  get.mutable_get_state()->add_env_ids(2);
+  get.mutable_get_state()->add_env_ids(0);
+  const Reply got = Send(&service, get.SerializeAsString(), nullptr);
+  REQUIRE(got.response.status().code() == v2::OK);
+  CHECK_FALSE(got.has_blob);
+  REQUIRE(got.response.get_state().states_size() == 2);
+
+  v2::Request set = NewRequest();
+  set.mutable_set_state()->set_pool_id(to);
+  for (const std::string& state : got.response.get_state().states()) {
+    set.mutable_set_state()->add_states(state);
+  }
+  SECTION("restored envs step as the ones they came from") {
+    const Reply put = Send(&service, set.SerializeAsString(), nullptr);
+    REQUIRE(put.response.status().code() == v2::OK);
+    CHECK(put.response.set_state().num_envs() == 2);
+    REQUIRE(put.has_blob);
+    CHECK(put.blob.size() == MakeBlobLayout(SpecOf(MakeRequest("SA", 6, 2)), 2, false).bytes);
+    v2::Request step_to = NewRequest();
+    step_to.mutable_step()->set_pool_id(to);
+    step_from.mutable_step()->add_env_ids(2);
+    step_from.mutable_step()->add_env_ids(0);
+    const std::string two = ActionsFrame(2, 6, 2, 0.25f);
+    for (int k = 0; k < 5; ++k) {
+      CHECK(Step(&service, step_to, two).blob == Step(&service, step_from, two).blob);
+    }
+  }
+  SECTION("a wrong count, bytes of another config or damaged bytes change nothing") {
+    v2::Request get_to = NewRequest();
+    get_to.mutable_get_state()->set_pool_id(to);
+    const std::string before = Call(&service, get_to).SerializeAsString();
+    v2::Request one = set;
+    one.mutable_set_state()->mutable_states()->RemoveLast();
+    const v2::Response short_count = Call(&service, one);
+    CHECK(short_count.status().code() == v2::INVALID_ARGUMENT);
+    CHECK(short_count.status().field() == "states.size");
+    const uint64_t other = Call(&service, MakeRequest("PA", 6, 1)).make().pool_id();
+    v2::Request reset = NewRequest();
+    reset.mutable_reset()->set_pool_id(other);
+    REQUIRE(Call(&service, reset).status().code() == v2::OK);
+    get.mutable_get_state()->set_pool_id(other);
+    get.mutable_get_state()->clear_env_ids();
+    *set.mutable_set_state()->mutable_states(1) = Call(&service, get).get_state().states(0);
+    const v2::Response foreign = Call(&service, set);
+    CHECK(foreign.status().code() == v2::INVALID_ARGUMENT);
+    CHECK(foreign.status().field() == "states[1]");
+    CHECK_THAT(foreign.status().message(), Catch::Contains("a snapshot of PA with 6 aircraft"));
+    std::string damaged = got.response.get_state().states(0);
+    damaged[damaged.size() / 2] ^= 1;
+    *set.mutable_set_state()->mutable_states(1) = damaged;
+    const v2::Response bad = Call(&service, set);
+    CHECK(bad.status().field() == "states[1]");
+    CHECK_THAT(bad.status().message(), Catch::Contains("damaged"));
+    CHECK(Call(&service, get_to).SerializeAsString() == before);
+  }
+  SECTION("unknown pools and env ids are refused") {
+    get.mutable_get_state()->set_pool_id(to + 10);
+    CHECK(Call(&service, get).status().code() == v2::NOT_FOUND);
+    get.mutable_get_state()->set_pool_id(from);
+    get.mutable_get_state()->add_env_ids(3);
+    const v2::Response no_env = Call(&service, get);
+    CHECK(no_env.status().code() == v2::NOT_FOUND);
+    CHECK(no_env.status().field() == "env_ids[2]");
+  }
+}
+
 TEST_CASE("Over the unsent-reply cap, steps and resets are refused and change nothing") {
   ServiceOptions options;
   options.max_unsent_reply_bytes = 1000;
@@ -449,7 +533,8 @@ TEST_CASE("A shared-memory pool writes the blob into the slot a request names") 
     close.set_reply_slot(0);
     const v2::Response not_closed = Call(&service, close);
     CHECK(not_closed.status().code() == v2::INVALID_ARGUMENT);
-    CHECK_THAT(not_closed.status().message(), Catch::Contains("reset and step requests only"));
+    CHECK_THAT(not_closed.status().message(),
+               Catch::Contains("reset, step and set_state requests only"));
     CHECK(service.num_pools() == 2);
     both(/*reset=*/false, 1);  // neither pool moved
   }
