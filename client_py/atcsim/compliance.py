@@ -466,6 +466,32 @@ def server_policies_act_within_bounds_and_change_nothing(session: Session) -> No
     require_twins_agree(a, b, zeros, "policy request")
 
 
+@check
+def snapshots_restore_envs_exactly_and_bad_ones_change_nothing(session: Session) -> None:
+    conn, a, b, zeros = twin_pools(session)
+    if "snapshots" not in hello(conn).capabilities:
+        return  # an optional capability
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        actions = random_actions(a, rng)
+        a.step(actions), b.step(actions)
+    states = a.get_state()
+    require(len(states) == 2, f"get_state: {len(states)} snapshots for 2 envs")
+    ahead = [copy_batch(a.step(random_actions(a, np.random.default_rng(k)))) for k in range(3)]
+    a.set_state(states)
+    for k, before in enumerate(ahead):
+        require(same_bits(copy_batch(a.step(random_actions(a, np.random.default_rng(k)))), before),
+                f"after set_state, step {k} differs from the one after get_state")
+    a.set_state(states)
+    damaged = bytearray(states[1])
+    damaged[len(damaged) // 2] ^= 1
+    expect_refusal(lambda: a.set_state([states[0], bytes(damaged)]), "INVALID_ARGUMENT",
+                   "states[1]", "a damaged snapshot")
+    expect_refusal(lambda: a.set_state(states[:1]), "INVALID_ARGUMENT", "states.size",
+                   "one snapshot for two envs")
+    require_twins_agree(a, b, zeros, "set_state")
+
+
 @dataclass
 class Outcome:
     """One check's result."""

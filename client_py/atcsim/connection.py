@@ -19,7 +19,8 @@ PROTOCOL_VERSION = 2
 # Below this, pyzmq's zero-copy send costs more than the copy it saves (its tracking machinery),
 # so small frames are copied.
 _ZERO_COPY_BYTES = 1 << 16
-_BODIES = ("hello", "make", "reset", "step", "close", "stats", "policy")
+_BODIES = ("hello", "make", "reset", "step", "close", "stats", "policy", "get_state",
+           "set_state")
 
 
 class Connection:

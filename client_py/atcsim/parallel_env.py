@@ -27,6 +27,7 @@ class AtcsimParallelEnv(ParallelEnv):
 
     ``reset(seed=s)`` plays the scenario generated from seed ``s``; ``reset()`` the env's next
     seed; ``reset(options={"scenario_set": "test", "scenario_index": 7})`` a fixed scenario.
+    ``get_state()`` / ``set_state(bytes)`` save and restore the env exactly.
 
     ``render_mode="rgb_array"``: ``render()`` returns a picture of the sector [512, 512, 3]
     (uint8) with each aircraft's track since the reset. An env pickles to its constructor's
@@ -93,6 +94,24 @@ class AtcsimParallelEnv(ParallelEnv):
         self._keep_state(batch, reset=True)
         obs = dict(zip(self.possible_agents, batch.obs[0]))  # row views, made in one pass
         return obs, {a: {} for a in self.agents}
+
+    def get_state(self) -> bytes:
+        """The env's whole state as opaque bytes (a snapshot), for ``set_state`` here or in any
+        env of the same config."""
+        return self._pool.get_state()[0]
+
+    def set_state(self, state: bytes):
+        """Puts a snapshot into the env, which then steps as the one it came from, bit for bit;
+        returns ``(observations, infos)`` of the agents still flying, as ``reset`` does, and
+        sets ``agents`` to them (none once the snapshot's episode had ended). A snapshot of
+        another config or version, or a damaged one, raises AtcsimError; nothing changes."""
+        batch = self._pool.set_state([state])
+        self.agents = [agent for agent, active in zip(self.possible_agents, batch.active[0])
+                       if active]
+        self._keep_state(batch, reset=True)
+        rows = batch.obs[0]
+        return ({agent: rows[self._index[agent]] for agent in self.agents},
+                {agent: {} for agent in self.agents})
 
     def step(self, actions: Dict[str, Any]):
         index = self._index

@@ -376,7 +376,7 @@ class RemotePool:
         return hit
 
     def wait(self, request_id: int) -> Batch:
-        """Waits for a reset or step sent with the *_async calls."""
+        """Waits for a reset or step sent with the *_async calls (or a set_state)."""
         try:
             body, blob = self.connection.recv_with_blob(request_id)
         except AtcsimTimeout:
@@ -394,8 +394,9 @@ class RemotePool:
 
     def decode(self, body: "pb.Batch", env_ids: np.ndarray, blob,
                slot: Optional[int] = None) -> Batch:
-        """Decodes a reset or step reply of this pool that asked for ``env_ids`` and named reply
-        slot ``slot``: its arrays view the blob, in the slot or in the reply's second frame."""
+        """Decodes a reset, step or set_state reply of this pool that asked for ``env_ids`` and
+        named reply slot ``slot``: its arrays view the blob, in the slot or in the reply's
+        second frame."""
         if body.num_envs != len(env_ids):
             raise AtcsimError("PROTOCOL", f"a reply of {body.num_envs} envs to a request for "
                               f"{len(env_ids)}")
@@ -436,6 +437,39 @@ class RemotePool:
                               f"{4 * int(np.prod(shape))} bytes, got "
                               f"{'none' if blob is None else len(blob)}")
         return np.frombuffer(blob.buffer, _F32).reshape(shape).copy()
+
+    def get_state(self, env_ids: Optional[Sequence[int]] = None) -> List[bytes]:
+        """Snapshots of ``env_ids`` (None: every env), one per env in order: opaque bytes that
+        ``set_state`` puts back into an env of a pool of the same config (capability
+        "snapshots")."""
+        request = pb.GetStateRequest(pool_id=self.pool_id)
+        if env_ids is not None:
+            request.env_ids.extend(int(i) for i in env_ids)
+        return list(self.connection.call("get_state", request).states)
+
+    def set_state(self, states: Sequence[bytes],
+                  env_ids: Optional[Sequence[int]] = None) -> Batch:
+        """Puts snapshots (``get_state``'s bytes, one per env id; None: every env) into envs,
+        which then step as the ones they were taken from, and returns what their last step left,
+        as a reset's batch (rewards and flags zero). Snapshots of another config or version, or
+        damaged ones, are refused naming ``states[b]``, and no env changes."""
+        request = pb.SetStateRequest(pool_id=self.pool_id)
+        ids = self._all_ids
+        if env_ids is not None:
+            request.env_ids.extend(int(i) for i in env_ids)
+            ids = np.array(request.env_ids, dtype=np.int64)
+        for b, state in enumerate(states):
+            if not isinstance(state, (bytes, bytearray, memoryview)):
+                raise TypeError(f"states[{b}] must be bytes from get_state, not "
+                                f"{type(state).__name__}")
+            request.states.append(bytes(state))
+        slot = self._take_slot(len(ids))
+        try:
+            request_id = self._sent(self.connection.send("set_state", request, slot), ids, slot)
+        except BaseException:
+            self._give_back(slot)
+            raise
+        return self.wait(request_id)
 
     def close(self, timeout_s: float = 5.0) -> None:
         """Frees the pool on the server (idempotent). A short timeout, and never longer than

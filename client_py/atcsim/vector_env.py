@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import gymnasium
 import numpy as np
@@ -101,6 +101,24 @@ class AtcsimVectorEnv:
             kwargs["seeds"] = ([int(seed) + e for e in range(count)] if np.isscalar(seed)
                                else list(seed))
         batch = self._pool.reset(**kwargs)
+        self.last_batch = batch
+        return batch.obs, self._info(batch)
+
+    def get_state(self, env_ids: Optional[Sequence[int]] = None) -> List[bytes]:
+        """Snapshots of every env (or ``env_ids``): opaque bytes, one per env, holding its whole
+        state (simulation, episode counters, pending turns, the seed of its next episode).
+        Planning and counterfactual evaluation save them and put them back with ``set_state``,
+        here or in any env of the same config."""
+        return self._pool.get_state(env_ids)
+
+    def set_state(self, states: Sequence[bytes], env_ids: Optional[Sequence[int]] = None
+                  ) -> Tuple[np.ndarray, Dict[str, Any]]:
+        """Puts snapshots into every env (or ``env_ids``), one each; those envs then step as the
+        ones the snapshots came from, bit for bit. Returns ``(obs, info)`` as ``reset`` does:
+        the observations the snapshots' last step left, ``info["active"]`` for the aircraft
+        still flying in an episode still running. A snapshot of another config or format
+        version, or a damaged one, raises AtcsimError naming ``states[b]``; no env changes."""
+        batch = self._pool.set_state(states, env_ids)
         self.last_batch = batch
         return batch.obs, self._info(batch)
 

@@ -477,31 +477,29 @@ TEST_CASE("A restored env steps as the original, in another pool on other thread
     REQUIRE(states.size() == 3);
     BatchResult restored;
     REQUIRE(copy->SetState({0, 1, 2}, Views(states), &two, &restored).ok());
-    SECTION("what it writes is the original's last step, as a step writes it") {
-      const size_t a = config.scenario.num_aircraft, d = original->spec().obs_dim;
-      for (size_t b = 0; b < 3; ++b) {
-        const size_t from = std::vector<size_t>{4, 1, 2}[b];
-        for (size_t i = 0; i < a; ++i) {
-          const bool present = last.present[from * a + i];
-          REQUIRE(restored.present[b * a + i] == present);
-          REQUIRE(restored.active[b * a + i] == present);
-          REQUIRE(restored.reward[b * a + i] == 0.0f);
-          if (present) {
-            REQUIRE(std::memcmp(&restored.obs[(b * a + i) * d], &last.obs[(from * a + i) * d],
-                                d * 4) == 0);
-          }
+    // What it writes is the original's last step, as a step writes it. (No SECTIONs: Catch2
+    // would run each for the first config only.)
+    const size_t a = config.scenario.num_aircraft, d = original->spec().obs_dim;
+    for (size_t b = 0; b < 3; ++b) {
+      const size_t from = std::vector<size_t>{4, 1, 2}[b];
+      for (size_t i = 0; i < a; ++i) {
+        const bool present = last.present[from * a + i];
+        REQUIRE(restored.present[b * a + i] == present);
+        REQUIRE(restored.active[b * a + i] == present);
+        REQUIRE(restored.reward[b * a + i] == 0.0f);
+        if (present) {
+          REQUIRE(std::memcmp(&restored.obs[(b * a + i) * d], &last.obs[(from * a + i) * d],
+                              d * 4) == 0);
         }
-        REQUIRE(std::memcmp(&restored.state[b * a * 4], &last.state[from * a * 4], a * 32) == 0);
       }
+      REQUIRE(std::memcmp(&restored.state[b * a * 4], &last.state[from * a * 4], a * 32) == 0);
     }
-    SECTION("stepping both gives the same bits, autoresets and episodes included") {
-      StepAlike(original.get(), {4, 1, 2}, &one, copy.get(), {0, 1, 2}, &two, 400, 11);
-    }
-    SECTION("snapshots of the copy are the original's bytes") {
-      std::vector<std::string> again;
-      REQUIRE(copy->GetState({0, 1, 2}, &again).ok());
-      REQUIRE(again == states);
-    }
+    // Snapshots of the copy are the original's bytes.
+    std::vector<std::string> again;
+    REQUIRE(copy->GetState({0, 1, 2}, &again).ok());
+    REQUIRE(again == states);
+    // Stepping both gives the same bits, autoresets and episodes included.
+    StepAlike(original.get(), {4, 1, 2}, &one, copy.get(), {0, 1, 2}, &two, 400, 11);
   }
 }
 

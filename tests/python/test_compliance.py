@@ -129,6 +129,13 @@ def policy_actions_out_of_bounds(response, blob):
         blob[:4] = np.float32(2.0).tobytes()
 
 
+def snapshots_swapped(response, blob):
+    """get_state's snapshots in the other order: envs restored into each other's states."""
+    states = response.get_state.states
+    if response.HasField("get_state") and len(states) == 2:
+        states[0], states[1] = bytes(states[1]), bytes(states[0])
+
+
 def fields_dropped(response, blob):
     response.status.field = ""
 
@@ -152,6 +159,8 @@ BROKEN = [
     ("finished_episodes_autoreset_on_the_next_step", episodes_dropped),
     ("caps_and_bad_configs_are_refused", fields_dropped),
     ("server_policies_act_within_bounds_and_change_nothing", policy_actions_out_of_bounds),
+    ("snapshots_restore_envs_exactly_and_bad_ones_change_nothing", snapshots_swapped),
+    ("snapshots_restore_envs_exactly_and_bad_ones_change_nothing", refusals_as_ok),
 ]
 
 
