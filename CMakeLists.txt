@@ -196,7 +196,7 @@ endif()
 # scripts/fuzz.sh with ATCSIM_SANITIZE=address,undefined,fuzzer-no-link) as a libFuzzer binary.
 option(ATCSIM_FUZZ "Build the libFuzzer targets (clang)" OFF)
 if(ATCSIM_BUILD_TESTS OR ATCSIM_FUZZ)
-  foreach(fuzzer request env_config scenario_json server_flags)
+  foreach(fuzzer request env_config scenario_json server_flags state)
     set(sources tests/fuzz/${fuzzer}_fuzzer.cc)
     if(fuzzer STREQUAL "server_flags")
       list(APPEND sources server/tools/flags.cc server/tools/server_flags.cc)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Fuzzes every parser of outside input with libFuzzer: the request decoder (and the service
-# behind it), the env config and its params, the scenario JSON loader and the server's flags.
+# behind it), the env config and its params, the scenario JSON loader, the server's flags and
+# the snapshot reader.
 #   scripts/fuzz.sh [SECONDS [SEED]]  each target for SECONDS (default 60) from the seed corpus;
 #                                     SEED fixes libFuzzer's choices (default: a new one each run)
 # Builds the targets with clang, ASan and UBSan in $BUILD_DIR-fuzz (Debian's clang-14 and its
@@ -16,7 +17,7 @@ DEB_PACKAGES=(clang-14 libclang-rt-14-dev llvm-14 cmake ninja-build)
 install_debian_packages
 
 fuzz_dir="$BUILD_DIR-fuzz"
-targets=(request env_config scenario_json server_flags)
+targets=(request env_config scenario_json server_flags state)
 BUILD_CPP_OPTIONS=(-DATCSIM_FUZZ=ON -DATCSIM_BUILD_TESTS=OFF -DATCSIM_BUILD_BENCH=OFF
   -DATCSIM_SANITIZE=address,undefined,fuzzer-no-link)
 CC=clang-14 CXX=clang++-14 build_cpp RelWithDebInfo "$fuzz_dir" "${targets[@]/#/fuzz_}"

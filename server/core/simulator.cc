@@ -244,8 +244,11 @@ Status Simulator::LoadState(StateReader* in, int num_aircraft) {
   const int64_t last = in->Get<int64_t>();
   total_intrusions_ = in->Get<int64_t>();
   if (!in->ok()) return bad("it ends early");
-  if (!(std::isfinite(time_s_) && time_s_ >= 0) || substeps_ < 0 || last < 0 ||
-      last > std::numeric_limits<int>::max() || total_intrusions_ < last) {
+  // Far beyond any episode, and far from where a count could overflow.
+  constexpr int64_t kManyCounts = int64_t{1} << 53;
+  if (!(std::isfinite(time_s_) && time_s_ >= 0 && time_s_ < 1e15) || substeps_ < 0 ||
+      substeps_ > kManyCounts || last < 0 || last > std::numeric_limits<int>::max() ||
+      total_intrusions_ < last || total_intrusions_ > kManyCounts) {
     return bad("its clock or intrusion counts are out of range");
   }
   last_intrusions_ = static_cast<int>(last);
@@ -274,7 +277,7 @@ Status Simulator::LoadState(StateReader* in, int num_aircraft) {
       return bad("aircraft " + std::to_string(i) + "'s velocity is not its heading's");
     }
     if (present_[i] > 1 || in_intrusion_[i] > 1 || moving_[i] != (present_[i] ? 1.0 : 0.0) ||
-        actions_[i] < 0) {
+        actions_[i] < 0 || actions_[i] > (1 << 30)) {
       return bad("aircraft " + std::to_string(i) + " has inconsistent flags or counts");
     }
     if (present_[i]) present_list_.push_back(static_cast<int>(i));

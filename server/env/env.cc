@@ -285,11 +285,18 @@ Status Env::ReadState(StateReader* in, EnvState* state) const {
   if (!counted || !flag(&metrics.terminated) || !flag(&metrics.truncated) || !in->ok()) {
     return bad("its episode metrics are short or a flag is not 0 or 1");
   }
+  // Each aircraft is instructed at most once a step, and the actions are their sum.
+  int64_t actions = 0;
+  bool counts_in_range = true;
+  for (int32_t count : metrics.actions_per_aircraft) {
+    counts_in_range &= count >= 0 && count <= metrics.steps;
+    actions += count;
+  }
   if (metrics.num_aircraft != n || metrics.actions_per_aircraft.size() != static_cast<size_t>(n) ||
-      metrics.intrusions < 0 || metrics.actions < 0 || metrics.steps < 0 ||
+      metrics.intrusions < 0 || metrics.intrusions > (int64_t{1} << 53) || metrics.steps < 0 ||
+      metrics.steps > spec_->max_steps || !counts_in_range || metrics.actions != actions ||
       metrics.aircraft_exited < 0 || metrics.aircraft_exited > n ||
-      !std::isfinite(metrics.distance_overhead) || !std::isfinite(metrics.episode_return) ||
-      metrics.steps > spec_->max_steps) {
+      !std::isfinite(metrics.distance_overhead) || !std::isfinite(metrics.episode_return)) {
     return bad("its episode metrics are out of range");
   }
   std::vector<int32_t> executed;

@@ -21,14 +21,6 @@ uint64_t NextInSequence(uint64_t seed) { return Mix64(seed ^ 0xA7C5'1A11'5EED'00
 constexpr std::string_view kStateTag = "atcsim.env_state";
 constexpr uint32_t kStateVersion = 1;
 
-// FNV-1a, 64-bit: catches damaged bytes (a snapshot is not secured against forgery; the values
-// are checked one by one anyway).
-uint64_t Checksum(std::string_view bytes) {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  for (unsigned char c : bytes) h = (h ^ c) * 0x100000001b3ULL;
-  return h;
-}
-
 // Envs per thread below which a batch is stepped on fewer threads (thread hand-off costs more
 // than a few env steps).
 constexpr int kMinEnvsPerThread = 4;
@@ -281,6 +273,14 @@ Status Pool::Step(const std::vector<uint32_t>& env_ids, const float* actions, si
   return Status::Ok();
 }
 
+// FNV-1a, 64-bit: catches damaged bytes (a snapshot is not secured against forgery; the values
+// are checked one by one anyway).
+uint64_t SnapshotChecksum(std::string_view bytes) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (unsigned char c : bytes) h = (h ^ c) * 0x100000001b3ULL;
+  return h;
+}
+
 Status Pool::GetState(const std::vector<uint32_t>& env_ids, std::vector<std::string>* out) const {
   std::vector<uint32_t> ids;
   ATCSIM_RETURN_IF_ERROR(ResolveIds(env_ids, &ids));
@@ -300,7 +300,7 @@ Status Pool::GetState(const std::vector<uint32_t>& env_ids, std::vector<std::str
     }
     w.Put(next_seeds_[id]);
     envs_[id]->SaveState(&w);
-    w.Put(Checksum(w.bytes()));
+    w.Put(SnapshotChecksum(w.bytes()));
     out->push_back(std::move(w.bytes()));
   }
   return Status::Ok();
@@ -402,7 +402,7 @@ Status Pool::SetState(const std::vector<uint32_t>& env_ids,
       StateReader in(body);
       // What the bytes are first, then whether they are damaged, then whose they are.
       s = ReadStateTag(&in);
-      if (s.ok() && Checksum(body) != checksum) {
+      if (s.ok() && SnapshotChecksum(body) != checksum) {
         s = Status(StatusCode::kInvalidArgument, "damaged: its checksum does not match");
       }
       if (s.ok()) s = ReadStateConfig(&in, *envs_[ids[b]], params, &next_seeds[b]);

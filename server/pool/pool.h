@@ -59,6 +59,10 @@ struct ResetSpec {
   std::vector<uint64_t> scenario_indices;  // one per env id
 };
 
+// The checksum a snapshot's last 8 bytes hold, of the bytes before them (for tools that write
+// snapshots, and the fuzzer).
+uint64_t SnapshotChecksum(std::string_view bytes);
+
 // The policies the server runs itself (Pool::PolicyActions): "mvp".
 const std::vector<std::string>& PolicyNames();
 

@@ -4,7 +4,7 @@ The corpus is checked in; this script says how it was made and remakes it after 
 change: .venv/bin/python tests/fuzz/make_seeds.py [--build build]
 Each seed is a valid input or a near miss, so that the fuzzers start past the parsers' front
 doors: requests a client sends in a session, each env's config, scenarios atcsim-baseline
-exports, and server command lines.
+exports, server command lines and env snapshots.
 """
 
 import argparse
@@ -137,6 +137,31 @@ def server_flags_seeds() -> None:
         write("server_flags", name, b"\0".join(a.encode() for a in args))
 
 
+def state_seeds() -> None:
+    """Snapshots of the state fuzzer's config (tests/fuzz/state_fuzzer.cc's SeedConfig), each
+    behind the flag byte 0: never reset, just reset, with turns in flight, and ended; and near
+    misses: another format version and another config."""
+    config = {"env": "SA", "num_aircraft": 4, "num_neighbours": 2, "pilot_delay_steps": 1,
+              "sim.turn_rate_deg_s": 3}
+    with atcsim.vector_env(config, 1, seed=3) as venv, \
+            atcsim.vector_env(dict(config, **{"reward.drift": -0.3}), 1) as other:
+        write("state", "never_reset", b"\0" + venv.get_state()[0])
+        venv.reset()
+        write("state", "reset", b"\0" + venv.get_state()[0])
+        turns = np.full((1, 4, 2), 0.5, np.float32)
+        for _ in range(6):
+            venv.step(turns)
+        write("state", "turns_in_flight", b"\0" + venv.get_state()[0])
+        mid = bytearray(venv.get_state()[0])
+        mid[8 + 16] = 2  # the format version, after the tag
+        write("state", "version_2", b"\0" + bytes(mid))
+        while not venv.step(venv.no_action())[4]["episodes"]:
+            pass
+        write("state", "ended", b"\0" + venv.get_state()[0])
+        other.reset()
+        write("state", "other_config", b"\0" + other.get_state()[0])
+
+
 def env_config_dictionary() -> None:
     """Every param name the env config takes, so the fuzzer tries them by name."""
     names, choices = set(), set(ENVS) | {"individual", "global"}
@@ -159,6 +184,7 @@ def main() -> None:
     env_config_seeds()
     scenario_seeds(a.build)
     server_flags_seeds()
+    state_seeds()
     env_config_dictionary()
 
 
