@@ -338,7 +338,7 @@ TEST_CASE("The spatial grid gives all pairs' bits in every env") {
   for (const std::string& name : EnvNames()) {
     for (const int m : {40, 150}) {
       const double side = 120.0 * std::sqrt(m / 20.0);
-      for (uint64_t seed = 0; seed < 4; ++seed) {
+      for (uint64_t seed = 0; seed < 8; ++seed) {
         const auto sized = [&](EnvConfig& c) { c.scenario.sector_size_nm = side; };
         auto grid = MakeEnv(name, m, 4, TerminationMode::kIndividual, sized);
         auto all_pairs = MakeEnv(name, m, 4, TerminationMode::kIndividual, sized);
