@@ -210,7 +210,8 @@ def test_bad_reply_slots_are_refused_and_change_nothing(server):
         assert (refused.value.code, refused.value.field) == ("INVALID_ARGUMENT", "reply_slot")
         assert f"reply_slot={slot}" in refused.value.message and why in refused.value.message
     request_id = conn.send("stats", pb.StatsRequest(), reply_slot=0)
-    with pytest.raises(atcsim.AtcsimError, match="reset, step and set_state requests only") as refused:
+    with pytest.raises(atcsim.AtcsimError,
+                       match="reset, step and set_state requests only") as refused:
         conn.recv(request_id)
     assert refused.value.field == "reply_slot"
     for _ in range(3):
