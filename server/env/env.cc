@@ -105,11 +105,12 @@ void Env::ExecuteTurn(int slot, float action, StepEvents* events) {
 }
 
 void Env::StartDueTurns() {
-  while (!pending_turns_.empty() && pending_turns_.front().start_step <= metrics_.steps) {
-    const PendingTurn& turn = pending_turns_.front();
+  size_t due = 0;
+  while (due < pending_turns_.size() && pending_turns_[due].start_step <= metrics_.steps) {
+    const PendingTurn& turn = pending_turns_[due++];
     if (sim_.present(turn.slot)) sim_.Turn(turn.slot, turn.degrees);
-    pending_turns_.pop_front();
   }
+  pending_turns_.erase(pending_turns_.begin(), pending_turns_.begin() + due);
 }
 
 Status Env::Step(const float* actions, const StepBuffers& out) {

@@ -5,7 +5,6 @@
 #define ATCSIM_SERVER_ENV_ENV_H_
 
 #include <cstdint>
-#include <deque>
 #include <memory>
 #include <vector>
 
@@ -60,7 +59,7 @@ struct EnvState {
   EpisodeMetrics metrics;
   std::vector<int> last_executed;
   RewardTerms last_terms;
-  std::deque<PendingTurn> pending_turns;
+  std::vector<PendingTurn> pending_turns;
 };
 
 // A single environment; not thread-safe, but distinct instances may run on distinct threads.
@@ -147,7 +146,9 @@ class Env {
   std::vector<int> last_executed_;
   std::vector<int> chosen_;
   std::vector<AgentEvents> agent_events_;  // the last step's, with reward.individual
-  std::deque<PendingTurn> pending_turns_;  // in the order instructed
+  // In the order instructed. A vector, not a deque: an empty deque allocates, in every env, and
+  // at most a few steps' instructions wait.
+  std::vector<PendingTurn> pending_turns_;
   bool started_ = false;
   bool episode_over_ = false;
 };
