@@ -289,7 +289,7 @@ def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, 
     for row, e in zip(rows[:2], mvp):
         assert (int(row["actions"]), int(row["intrusions"])) == (e["actions"], e["intrusions"])
         assert float(row["reward"]) == pytest.approx(e["episode_return"])
-    demo = torch.load(out / "checkpoint.pt", weights_only=False)["replay"]["demo"]
+    demo = torch.load(out / "checkpoint.pt", weights_only=False)["replay"]["demo"].numpy()
     first_two = sum(int(r["steps"]) for r in rows[:2])
     assert 0 < demo.sum() < len(demo) and demo[:demo.argmin()].all()
     assert demo.argmin() <= first_two * 6
@@ -313,7 +313,8 @@ def test_with_demo_labels_the_learner_s_transitions_carry_the_demonstrator_s_act
                                        random_steps=10_000))
     out = tmp_path / "run"
     Trainer(config, str(out), endpoint=server.endpoint, progress=False).run()
-    replay = torch.load(out / "checkpoint.pt", weights_only=False)["replay"]
+    replay = {k: np.asarray(v) for k, v in
+              torch.load(out / "checkpoint.pt", weights_only=False)["replay"].items()}
     assert replay["demo"].all()  # every transition is labelled
     rows = list(csv.DictReader(open(out / "train.csv")))
     first_two = sum(int(r["steps"]) for r in rows[:2])

@@ -5,6 +5,7 @@ action, and ``discount`` is γ^k for a return over k steps (NStepReturns)."""
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 
 class ReplayBuffer:
@@ -66,14 +67,17 @@ class ReplayBuffer:
                 self.demo[idx], self.label[idx], self.discount[idx])
 
     def state_dict(self) -> dict:
-        """The filled part, for checkpoints."""
-        return {"obs": self.obs[:self.size].copy(), "act": self.act[:self.size].copy(),
-                "rew": self.rew[:self.size].copy(), "next_obs": self.next_obs[:self.size].copy(),
-                "done": self.done[:self.size].copy(), "demo": self.demo[:self.size].copy(),
-                "label": self.label[:self.size].copy(),
-                "discount": self.discount[:self.size].copy(), "pos": self.pos}
+        """The filled part, for checkpoints: tensors that share the buffer's memory, which
+        torch.save writes as raw storage where numpy arrays would be copied and pickled. Save
+        them before the buffer changes."""
+        names = ("obs", "act", "rew", "next_obs", "done", "demo", "label", "discount")
+        state = {k: torch.from_numpy(getattr(self, k)[:self.size]) for k in names}
+        state["pos"] = self.pos
+        return state
 
     def load_state_dict(self, state: dict) -> None:
+        """From state_dict's tensors, or the numpy arrays of older checkpoints."""
+        state = {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in state.items()}
         n = len(state["rew"])
         for name in ("obs", "act", "rew", "next_obs", "done"):
             getattr(self, name)[:n] = state[name]
