@@ -1,16 +1,19 @@
 """Cost of one SAC update (batch 256, SA with N = 4: obs 36, action 2) for the paper's network and
 the main job's, with the learner in client_py/atcsim/learn/sac.py beside the learner it replaced
 (two critics, three optimizers, torch.distributions), measured in the same run, and the floor
-the machine's matrix multiply sets:
+the machine's float32 matrix multiply sets:
 
     .venv/bin/python bench/sac_update_bench.py [--networks 256x3,128x2] [--threads 2]
 
 Samples per second through updates = batch size / time per update. The floor is the update's
 multiply-add work (forward, backward and target passes of every layer) at the rate torch.mm
-reaches on the network's largest layer, so it is what no implementation on this CPU beats.
+reaches on the network's largest layer, so it is what no float32 implementation on this CPU
+beats. "now bf16" is the same learner with its hidden-to-hidden multiplies in bfloat16
+(``--bf16-hidden``), which CPUs with AVX-512 BF16 or AMX run several times faster.
 """
 
 import argparse
+from dataclasses import replace
 import importlib.util
 import pathlib
 import sys
@@ -144,7 +147,9 @@ def main():
         floor_ms = update_flops(hidden, layers) / matmul_rate(hidden) * 1000
         before = ms_per_update(SeparateSAC(config), batch, args.seconds)
         now = ms_per_update(sac_module.SAC(OBS, ACT, config, seed=0), batch, args.seconds)
-        for name, ms in (("before", before), ("now", now)):
+        bf16 = ms_per_update(sac_module.SAC(OBS, ACT, replace(config, bf16_hidden=True), seed=0),
+                             batch, args.seconds)
+        for name, ms in (("before", before), ("now", now), ("now bf16", bf16)):
             print(f"{spec:>8} {name:>10} {ms:10.2f} {BATCH / ms * 1000:10.0f} "
                   f"{before / ms:9.2f}x {floor_ms:9.2f} {ms / floor_ms:7.1f}x")
 

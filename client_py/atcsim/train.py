@@ -59,6 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="updates of the critics alone after cloning")
     for name in ("lr", "gamma", "tau", "init_alpha", "target_entropy_scale", "bc_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(s, name))
+    p.add_argument("--bf16-hidden", action="store_true",
+                   help="the updates' hidden-to-hidden multiplies in bfloat16 (float32 weights)")
     p.add_argument("--endpoint", default=None, help="server; default: a private one")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
@@ -71,7 +73,7 @@ def config_from_args(a) -> TrainConfig:
                     batch_size=a.batch_size, buffer_size=a.buffer_size,
                     random_steps=a.random_steps, update_every=a.update_every,
                     init_alpha=a.init_alpha, target_entropy_scale=a.target_entropy_scale,
-                    bc_weight=a.bc_weight, n_step=a.n_step)
+                    bc_weight=a.bc_weight, n_step=a.n_step, bf16_hidden=a.bf16_hidden)
     return TrainConfig(env=a.env, num_aircraft=a.aircraft, num_neighbours=a.neighbours,
                        termination=a.termination, params=parse_params(a.param),
                        episodes=a.episodes, max_minutes=a.max_minutes, num_envs=a.num_envs,

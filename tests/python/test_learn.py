@@ -16,7 +16,7 @@ from atcsim.learn.normalizer import ObsNormalizer
 from atcsim.learn.policy import Policy
 from atcsim.learn.replay import NStepReturns, ReplayBuffer
 from atcsim.learn.rollout import run_scenarios, summarize
-from atcsim.learn.sac import SAC, SACConfig, TwinCritic
+from atcsim.learn.sac import SAC, SACConfig, TwinCritic, mixed_mlp
 from atcsim.learn.trainer import TrainConfig, Trainer
 from conftest import BUILD
 
@@ -110,6 +110,31 @@ def test_sac_acts_in_bounds_and_fits_a_fixed_target():
     for _ in range(150):
         last = sac.update(*batch)["critic_loss"]
     assert last < 0.2 * first
+
+
+def test_bf16_hidden_multiplies_stay_near_float32_and_keep_float32_weights():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(256, 6)).astype(np.float32)
+    batch = (obs, rng.uniform(-1, 1, (256, 2)).astype(np.float32),
+             np.ones(256, np.float32), obs, np.ones(256, np.float32))  # terminal: target = r
+    exact = SAC(6, 2, SACConfig(hidden=64, layers=3), seed=1)
+    mixed = SAC(6, 2, SACConfig(hidden=64, layers=3, bf16_hidden=True), seed=1)
+    x = torch.as_tensor(obs)
+    assert torch.equal(mixed_mlp(exact.actor.net, x, False), exact.actor.net(x))
+    torch.manual_seed(5)
+    want = exact.update(*batch)
+    torch.manual_seed(5)
+    got = mixed.update(*batch)
+    assert got != want  # the hidden layers really ran in bfloat16
+    assert got["critic_loss"] == pytest.approx(want["critic_loss"], rel=0.02)
+    assert got["actor_loss"] == pytest.approx(want["actor_loss"], rel=0.02)
+    params = [*mixed.actor.parameters(), *mixed.critic.parameters(),
+              *mixed.critic_target.parameters()]
+    assert all(p.dtype == torch.float32 for p in params)
+    for _ in range(150):
+        last = mixed.update(*batch)["critic_loss"]
+    assert last < 0.2 * got["critic_loss"]  # it learns as float32 does (the test above)
+    assert mixed.act(obs[:4], deterministic=True).dtype == np.float32
 
 
 def test_the_twin_critic_is_two_mlps_and_can_hold_its_parameters_back():

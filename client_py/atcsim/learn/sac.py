@@ -29,6 +29,29 @@ class SACConfig:
     # Behaviour cloning on labelled transitions: this weight times the mean squared distance
     # between the actor's deterministic action and the demonstrator's, over the batch.
     bc_weight: float = 0.0
+    # The hidden-to-hidden multiplies of the updates in bfloat16 (weights, the first and last
+    # layers and the losses stay float32); acting and saved models are float32 throughout.
+    bf16_hidden: bool = False
+
+
+def _hidden_dtype(i: int, layers: int, bf16_hidden: bool) -> torch.dtype:
+    """The multiply's precision in layer i of a network with ``layers`` layers: bfloat16 only
+    between two hidden layers, where nearly all the work is and where a rounding of the
+    activations averages out over the next layer's sum."""
+    return torch.bfloat16 if bf16_hidden and 0 < i < layers - 1 else torch.float32
+
+
+def mixed_mlp(net: nn.Sequential, x: torch.Tensor, bf16_hidden: bool) -> torch.Tensor:
+    """``net(x)`` with the hidden-to-hidden multiplies in bfloat16 where asked; gradients reach
+    the float32 weights through the casts."""
+    linears = [m for m in net if isinstance(m, nn.Linear)]
+    h = x
+    for i, lin in enumerate(linears):
+        dtype = _hidden_dtype(i, len(linears), bf16_hidden)
+        h = F.linear(h.to(dtype), lin.weight.to(dtype), lin.bias.to(dtype))
+        if i < len(linears) - 1:
+            h = h.relu()
+    return h
 
 
 def mlp(inputs: int, outputs: int, hidden: int, layers: int) -> nn.Sequential:
@@ -77,8 +100,9 @@ class TwinCritic(nn.Module):
     forward pass is one batched matrix multiply per layer for the pair. Each critic starts as
     its own nn.Linear stack would."""
 
-    def __init__(self, inputs: int, hidden: int, layers: int):
+    def __init__(self, inputs: int, hidden: int, layers: int, bf16_hidden: bool = False):
         super().__init__()
+        self.bf16_hidden = bf16_hidden
         dims = [inputs] + [hidden] * layers + [1]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
@@ -95,7 +119,8 @@ class TwinCritic(nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             if detach_params:
                 w, b = w.detach(), b.detach()
-            h = torch.baddbmm(b, h, w)
+            dtype = _hidden_dtype(i, last + 1, self.bf16_hidden)
+            h = torch.baddbmm(b.to(dtype), h.to(dtype), w.to(dtype))
             if i < last:
                 h = h.relu_()  # in place: baddbmm's backward does not read its output
         return h.squeeze(-1)
@@ -113,8 +138,8 @@ class SAC:
         self.obs_dim, self.act_dim = obs_dim, act_dim
         c = config
         self.actor = Actor(obs_dim, act_dim, c.hidden, c.layers)
-        self.critic = TwinCritic(obs_dim + act_dim, c.hidden, c.layers)
-        self.critic_target = TwinCritic(obs_dim + act_dim, c.hidden, c.layers)
+        self.critic = TwinCritic(obs_dim + act_dim, c.hidden, c.layers, c.bf16_hidden)
+        self.critic_target = TwinCritic(obs_dim + act_dim, c.hidden, c.layers, c.bf16_hidden)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.log_alpha = torch.tensor(np.log(c.init_alpha), dtype=torch.float32,
@@ -140,7 +165,7 @@ class SAC:
         """One behaviour-cloning step of the actor alone: its deterministic actions toward the
         demonstrated ones. Returns the loss."""
         obs, act = torch.as_tensor(obs), torch.as_tensor(act)
-        mean, _ = self.actor.net(obs).split(self.act_dim, dim=-1)
+        mean, _ = self._actor_out(obs).split(self.act_dim, dim=-1)
         loss = (torch.tanh(mean) - act).square().sum(-1).mean()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -160,7 +185,8 @@ class SAC:
         alpha = self.log_alpha.exp().detach()
         c = self.config
         with torch.no_grad():
-            next_act, next_logp = self.actor(next_obs)
+            next_act, next_logp = self.actor.sample(*self._actor_out(next_obs).split(
+                self.act_dim, dim=-1))
             q_next = self.critic_target(torch.cat([next_obs, next_act], -1)).amin(0)
             target = rew + discount * (1 - done) * (q_next - alpha * next_logp)
         critic_loss = (self.critic(torch.cat([obs, act], -1)) - target).square().mean(1).sum()
@@ -170,7 +196,7 @@ class SAC:
             self.optimizer.step()
             self._update_targets()
             return {"critic_loss": critic_loss.item(), "alpha": alpha.item()}
-        mean, log_std = self.actor.net(obs).split(self.act_dim, dim=-1)
+        mean, log_std = self._actor_out(obs).split(self.act_dim, dim=-1)
         new_act, logp = self.actor.sample(mean, log_std)
         q = self.critic(torch.cat([obs, new_act], -1), detach_params=True).amin(0)
         actor_loss = (alpha * logp - q).mean()
@@ -186,6 +212,10 @@ class SAC:
         self._update_targets()
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(),
                 "alpha": alpha.item()}
+
+    def _actor_out(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor network's outputs in the updates' precision."""
+        return mixed_mlp(self.actor.net, obs, self.config.bf16_hidden)
 
     @torch.no_grad()
     def _update_targets(self) -> None:
