@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validate-every", type=int, default=d.validate_every)
     p.add_argument("--validation-scenarios", type=int, default=d.validation_scenarios)
     p.add_argument("--keep-best", type=int, default=d.keep_best)
+    p.add_argument("--selection-scenarios", type=int, default=d.selection_scenarios,
+                   help="at the end, rank the kept models again on this many unplayed train "
+                        "scenarios (0: by validation alone)")
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
     p.add_argument("--no-checkpoint-replay", action="store_true")
     p.add_argument("--torch-threads", type=int, default=d.torch_threads)
@@ -79,6 +82,7 @@ def config_from_args(a) -> TrainConfig:
                        episodes=a.episodes, max_minutes=a.max_minutes, num_envs=a.num_envs,
                        seed=a.seed, validate_every=a.validate_every,
                        validation_scenarios=a.validation_scenarios, keep_best=a.keep_best,
+                       selection_scenarios=a.selection_scenarios,
                        checkpoint_every=a.checkpoint_every,
                        checkpoint_replay=not a.no_checkpoint_replay,
                        torch_threads=a.torch_threads, demo_policy=a.demo_policy,

@@ -201,6 +201,31 @@ def test_trainer_tiny_run_logs_validates_keeps_best_and_resumes(server, tmp_path
     assert [int(r["episode"]) for r in rows] == [1, 2, 3, 4, 5]
 
 
+def test_the_kept_models_are_ranked_again_on_train_scenarios_training_does_not_play(
+        server, tmp_path):
+    config = TrainConfig(env="SA", num_aircraft=5, num_neighbours=2, episodes=8,
+                         validate_every=2, validation_scenarios=2, keep_best=3,
+                         selection_scenarios=3, normalizer_episodes=1,
+                         params={"max_time_s": 100},
+                         sac=SACConfig(hidden=32, layers=2, batch_size=32, random_steps=10))
+    out = str(tmp_path / "run")
+    summary = Trainer(config, out, endpoint=server.endpoint, progress=False).run()
+    best = json.load(open(os.path.join(out, "best", "index.json")))
+    assert len(best) == 3 and best == summary["best"]
+    rewards = [b["selection"]["reward"] for b in best]
+    assert rewards == sorted(rewards, reverse=True)
+    venv = atcsim.vector_env(config.env_config(), 3, endpoint=server.endpoint)
+    for b in best:  # each figure is the model's own on the last three train scenarios
+        episodes = run_scenarios(venv, Policy.load(b["path"]), "train",
+                                 range((1 << 32) - 3, 1 << 32))
+        assert b["selection"]["reward"] == pytest.approx(
+            np.mean([e["episode_return"] for e in episodes]))
+    venv.close()
+    with pytest.raises(ValueError, match="selection_scenarios must be >= 0"):
+        Trainer(TrainConfig(selection_scenarios=-1), str(tmp_path / "x"),
+                endpoint=server.endpoint)
+
+
 def test_global_termination_never_stores_a_terminal_when_every_episode_truncates(server,
                                                                                    tmp_path):
     config = TrainConfig(env="PA", num_aircraft=4, num_neighbours=2, episodes=2,

@@ -41,6 +41,9 @@ class TrainConfig:
     validate_every: int = 10
     validation_scenarios: int = 20
     keep_best: int = 10
+    # At the end, the kept models ranked again by their mean reward on this many train
+    # scenarios that training does not play (the last indices of the set); 0: not ranked again.
+    selection_scenarios: int = 0
     normalizer_episodes: int = 10
     checkpoint_every: int = 100       # episodes
     checkpoint_replay: bool = True    # include the replay buffer (resume is then exact)
@@ -72,8 +75,10 @@ class TrainConfig:
 
 # What a run directory holds once training has started.
 _RUN_FILES = ("config.json", "train.csv", "checkpoint.pt")
-# Settings a resumed run may change: its budget and how it uses the machine.
-_RESUMABLE_CHANGES = {"episodes", "max_minutes", "torch_threads", "checkpoint_every"}
+# Settings a resumed run may change: its budget, how it uses the machine, and the ranking of its
+# models at the end.
+_RESUMABLE_CHANGES = {"episodes", "max_minutes", "torch_threads", "checkpoint_every",
+                      "selection_scenarios"}
 
 
 def _flat(config: Dict[str, Any]) -> Dict[str, Any]:
@@ -159,7 +164,8 @@ class Trainer:
     def __init__(self, config: TrainConfig, out_dir: str, endpoint: Optional[str] = None,
                  resume: bool = False, progress: bool = True,
                  on_event: Optional[Callable[[str, Dict[str, Any]], None]] = None):
-        for name in ("demo_episodes", "bc_updates", "critic_warmup_updates"):
+        for name in ("demo_episodes", "bc_updates", "critic_warmup_updates",
+                     "selection_scenarios"):
             if getattr(config, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
         for name in ("demo_episodes", "demo_labels"):
@@ -192,6 +198,21 @@ class Trainer:
         best.sort(key=lambda b: -b["score"])
         while len(best) > c.keep_best:
             os.remove(best.pop()["path"])
+        with open(os.path.join(self.out_dir, "best", "index.json"), "w") as f:
+            json.dump(best, f, indent=1)
+
+    def _rank_best(self, best: List[Dict], venv) -> None:
+        """Orders the kept models by their mean reward on the selection scenarios, best first,
+        and records each one's figures there in best/index.json. Twenty validation scenarios
+        rank neighbouring models by chance as often as by merit; a hundred more tell them
+        apart."""
+        n = self.config.selection_scenarios
+        indices = range((1 << 32) - n, 1 << 32)  # training starts below 2^31 and counts up
+        for b in best:
+            s = summarize(run_scenarios(venv, Policy.load(b["path"]), "train", indices))
+            b["selection"] = {k: s[k] for k in ("reward", "intrusions", "actions_per_aircraft",
+                                                "distance_overhead", "exited")}
+        best.sort(key=lambda b: -b["selection"]["reward"])
         with open(os.path.join(self.out_dir, "best", "index.json"), "w") as f:
             json.dump(best, f, indent=1)
 
@@ -362,6 +383,10 @@ class Trainer:
                         "scenario_indices": take_train_indices(len(done_ids))})
                     obs[done_ids] = fresh
                     active[done_ids] = finfo["active"]
+            if c.selection_scenarios > 0 and state["best"]:
+                tv = time.perf_counter()
+                self._rank_best(state["best"], val_env)
+                timing["selection"] = time.perf_counter() - tv
         finally:
             if bar is not None:
                 bar.close()
@@ -381,6 +406,7 @@ class Trainer:
             "share_acting": timing["act"] / total,
             "share_validating": timing["validate"] / total,
             "share_cloning_and_warmup": timing.get("demonstrations", 0.0) / total,
+            "share_ranking_best": timing.get("selection", 0.0) / total,
             "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
             "best": state["best"],
         }
