@@ -1,5 +1,5 @@
 """python -m atcsim.report: the main job. Starts a server on loopback, trains SA (M = 15, N = 4,
-individual termination) for a wall-clock budget, evaluates the best validated model on test
+individual termination) for a wall-clock budget, evaluates its best model on test
 scenarios of M = 10, 15 and 20 beside the MVP resolver and no action, and writes report.md with the
 table, the training curves and a scenario picture.
 
@@ -71,6 +71,10 @@ def main(argv=None) -> int:
         server.stop()
     beats = all(line["model"]["intrusions"] < line["none"]["intrusions"]
                 for line in result["table"])
+    chosen = "the best of the validations"
+    if config.selection_scenarios > 0:
+        chosen = (f"of the models the validations kept, the best on {config.selection_scenarios} "
+                  "train scenarios that training does not play")
     with open(os.path.join(a.out, "report.md"), "w") as f:
         f.write(f"""# atcsim report
 
@@ -80,10 +84,10 @@ updates at {summary['ms_per_update']:.1f} ms each, torch {summary['torch']} with
 {summary['torch_threads']} threads; {100 * summary['share_stepping_envs']:.1f}% of the wall time
 stepping environments, {100 * summary['share_updating']:.1f}% updating,
 {100 * summary['share_cloning_and_warmup']:.1f}% cloning demonstrations and warming the critics
-up). Evaluated the best
-validated model ({os.path.basename(best)}) on the first {a.scenarios} `test` scenarios of each
-size, beside the two conflict resolvers the server runs (MVP, the classical yardstick, and the
-geometric resolver) and the no-action baseline on the same scenarios. Total time
+up). Evaluated the best model ({os.path.basename(best)}: {chosen}) on the first
+{a.scenarios} `test` scenarios of each size, beside the two conflict resolvers the server runs
+(MVP, the classical yardstick, and the geometric resolver) and the no-action baseline on the same
+scenarios. Total time
 {elapsed / 60:.1f} min.
 
 {format_table(result)}
