@@ -204,8 +204,7 @@ class Trainer:
     def _rank_best(self, best: List[Dict], venv) -> None:
         """Orders the kept models by their mean reward on the selection scenarios, best first,
         and records each one's figures there in best/index.json. Twenty validation scenarios
-        rank neighbouring models by chance as often as by merit; a hundred more tell them
-        apart."""
+        rank neighbouring models largely by chance (docs/decisions.md, Learner)."""
         n = self.config.selection_scenarios
         indices = range((1 << 32) - n, 1 << 32)  # training starts below 2^31 and counts up
         for b in best:
