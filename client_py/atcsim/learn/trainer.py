@@ -188,6 +188,10 @@ class Trainer:
         with open(os.path.join(out_dir, "config.json"), "w") as f:
             json.dump(asdict(config), f, indent=1)
 
+    def _write_best_index(self, best: List[Dict]) -> None:
+        with open(os.path.join(self.out_dir, "best", "index.json"), "w") as f:
+            json.dump(best, f, indent=1)
+
     def _save_best(self, best: List[Dict], policy: Policy, episode: int, score: float) -> None:
         c = self.config
         if len(best) >= c.keep_best and score <= min(b["score"] for b in best):
@@ -198,8 +202,7 @@ class Trainer:
         best.sort(key=lambda b: -b["score"])
         while len(best) > c.keep_best:
             os.remove(best.pop()["path"])
-        with open(os.path.join(self.out_dir, "best", "index.json"), "w") as f:
-            json.dump(best, f, indent=1)
+        self._write_best_index(best)
 
     def _rank_best(self, best: List[Dict], venv) -> None:
         """Orders the kept models by their mean reward on the selection scenarios, best first,
@@ -212,8 +215,7 @@ class Trainer:
             b["selection"] = {k: s[k] for k in ("reward", "intrusions", "actions_per_aircraft",
                                                 "distance_overhead", "exited")}
         best.sort(key=lambda b: -b["selection"]["reward"])
-        with open(os.path.join(self.out_dir, "best", "index.json"), "w") as f:
-            json.dump(best, f, indent=1)
+        self._write_best_index(best)
 
     def _learn_from_demonstrations(self, sac: SAC, buffer: ReplayBuffer, spec,
                                    rng: np.random.Generator) -> None:
