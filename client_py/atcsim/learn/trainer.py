@@ -109,6 +109,10 @@ def _check_run_dir(out_dir: str, config: TrainConfig, resume: bool) -> bool:
     with open(os.path.join(out_dir, "config.json")) as f:
         saved = _flat(json.load(f))
     given = _flat(asdict(config))
+    # A setting added after the run was made takes its default, which keeps the earlier
+    # behaviour, so older runs stay resumable.
+    defaults = _flat(asdict(TrainConfig()))
+    saved = {**{k: v for k, v in defaults.items() if k not in saved}, **saved}
     changed = sorted(k for k in set(saved) | set(given)
                      if k not in _RESUMABLE_CHANGES and saved.get(k) != given.get(k))
     if changed:
