@@ -195,9 +195,11 @@ def test_trainer_tiny_run_logs_validates_keeps_best_and_resumes(server, tmp_path
     assert policy.env_config["num_neighbours"] == 2
     # Resume: the counters continue from the checkpoint. A run made before a setting existed
     # resumes with that setting's default.
-    saved = json.load(open(os.path.join(out, "config.json")))
+    with open(os.path.join(out, "config.json")) as f:
+        saved = json.load(f)
     del saved["sac"]["bf16_hidden"], saved["selection_scenarios"]
-    json.dump(saved, open(os.path.join(out, "config.json"), "w"))
+    with open(os.path.join(out, "config.json"), "w") as f:
+        json.dump(saved, f)
     config.episodes = 5
     t2 = Trainer(config, out, endpoint=server.endpoint, resume=True, progress=False)
     assert t2.run()["episodes"] == 5
