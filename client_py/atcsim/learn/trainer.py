@@ -111,8 +111,7 @@ def _check_run_dir(out_dir: str, config: TrainConfig, resume: bool) -> bool:
     given = _flat(asdict(config))
     # A setting added after the run was made takes its default, which keeps the earlier
     # behaviour, so older runs stay resumable.
-    defaults = _flat(asdict(TrainConfig()))
-    saved = {**{k: v for k, v in defaults.items() if k not in saved}, **saved}
+    saved = {**_flat(asdict(TrainConfig())), **saved}
     changed = sorted(k for k in set(saved) | set(given)
                      if k not in _RESUMABLE_CHANGES and saved.get(k) != given.get(k))
     if changed:
