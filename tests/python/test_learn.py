@@ -184,6 +184,9 @@ def test_trainer_tiny_run_logs_validates_keeps_best_and_resumes(server, tmp_path
     summary = t.run()
     assert summary["episodes"] == 3 and summary["updates"] > 0
     assert 0 < summary["share_stepping_envs"] < 1 and summary["ms_per_update"] > 0
+    assert summary["share_checkpointing"] > 0  # a checkpoint every episode
+    # Each share is timed apart from the others: together they are at most the wall time.
+    assert sum(v for k, v in summary.items() if k.startswith("share_")) <= 1
     rows = list(csv.DictReader(open(os.path.join(out, "train.csv"))))
     assert [int(r["episode"]) for r in rows] == [1, 2, 3]
     assert all(int(r["steps"]) <= 20 for r in rows)
@@ -332,10 +335,12 @@ def test_demonstrations_are_the_server_policy_s_episodes_and_are_marked(server, 
     params = {"max_time_s": 100}
     config = TrainConfig(env="SA", num_aircraft=6, num_neighbours=2, episodes=3,
                          validate_every=100, normalizer_episodes=1, params=params,
-                         demo_policy="mvp", demo_episodes=2,
+                         demo_policy="mvp", demo_episodes=2, bc_updates=1000,
                          sac=SACConfig(hidden=16, layers=1, batch_size=16, bc_weight=1.0))
     out = tmp_path / "run"
-    Trainer(config, str(out), endpoint=server.endpoint, progress=False).run()
+    summary = Trainer(config, str(out), endpoint=server.endpoint, progress=False).run()
+    # The cloning steps are timed as cloning, not as acting.
+    assert summary["share_acting"] < summary["share_cloning_and_warmup"]
     rows = list(csv.DictReader(open(out / "train.csv")))
     # One env from train scenario 0: the first two episodes are MVP's on scenarios 0 and 1.
     venv = atcsim.vector_env(config.env_config(), 1, endpoint=server.endpoint)

@@ -278,6 +278,7 @@ class Trainer:
             return Policy(sac.actor, normalizer, c.env_config())
 
         def checkpoint():
+            t = time.perf_counter()
             state["wall_s"] = wall()
             ck = {"sac": sac.state_dict(), "normalizer": normalizer.state_dict(), "state": state,
                   "rng": rng.bit_generator.state}
@@ -285,6 +286,7 @@ class Trainer:
                 ck["replay"] = buffer.state_dict()
             torch.save(ck, self.checkpoint_path + ".tmp")
             os.replace(self.checkpoint_path + ".tmp", self.checkpoint_path)
+            timing["checkpoint"] = timing.get("checkpoint", 0.0) + time.perf_counter() - t
             self.on_event("checkpoint", {"episode": state["episodes"]})
 
         ids = list(range(c.num_envs))
@@ -301,15 +303,15 @@ class Trainer:
         stop = False
         try:
             while state["episodes"] < c.episodes and not stop:
-                t0 = time.perf_counter()
-                norm = normalizer(obs)
-                actions = venv.no_action()
                 demonstrating = state["episodes"] < c.demo_episodes
                 if not demonstrating and state["learning_from_step"] is None:
                     t3 = time.perf_counter()
                     self._learn_from_demonstrations(sac, buffer, spec, rng)
                     timing["demonstrations"] = time.perf_counter() - t3
                     state["learning_from_step"] = state["env_steps"]
+                t0 = time.perf_counter()
+                norm = normalizer(obs)
+                actions = venv.no_action()
                 labels = None
                 if demonstrating:
                     actions = venv.policy_actions(c.demo_policy)
@@ -411,6 +413,7 @@ class Trainer:
             "share_validating": timing["validate"] / total,
             "share_cloning_and_warmup": timing.get("demonstrations", 0.0) / total,
             "share_ranking_best": timing.get("selection", 0.0) / total,
+            "share_checkpointing": timing.get("checkpoint", 0.0) / total,
             "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
             "best": state["best"],
         }
