@@ -3,7 +3,7 @@ individual termination) for a wall-clock budget, evaluates its best model on tes
 scenarios of M = 10, 15 and 20 beside the MVP resolver and no action, and writes report.md with the
 table, the training curves and a scenario picture.
 
-    python -m atcsim.report --minutes 12 --scenarios 100 --out report
+    python -m atcsim.report --minutes 13 --scenarios 100 --out report
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from atcsim.train import build_parser, config_from_args
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m atcsim.report", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--minutes", type=float, default=12.0, help="training budget")
+    p.add_argument("--minutes", type=float, default=13.0, help="training budget")
     p.add_argument("--scenarios", type=int, default=100, help="test scenarios per M")
     p.add_argument("--out", default="report")
     p.add_argument("--train-args", default="",
