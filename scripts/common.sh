@@ -15,9 +15,9 @@ DEB_PACKAGES=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-de
 # measurement (docs/results.md): 16 envs per step with one update per 16 env steps, a lower initial
 # temperature; each agent's own reward with stronger priority and drift terms and a price on each
 # executed turn; a start from 400 episodes of the MVP resolver (cloned, then kept near by a cloning
-# term); a checkpoint every 1000 episodes, since writing the replay buffer every 100 took a tenth
-# of the budget; and at the end the kept models ranked again on 100 train scenarios that training
-# does not play.
+# term); a checkpoint every 1000 episodes, since writing the whole replay buffer every 100 took
+# time from the updates; and at the end the kept models ranked again on 100 train scenarios that
+# training does not play.
 SHORT_BUDGET_TRAIN_ARGS="--num-envs 16 --update-every 16 --validate-every 20 --init-alpha 0.1 \
 --torch-threads 2 --param reward.individual=1 --param reward.priority=-0.2 \
 --param reward.drift=-0.3 --param reward.action_cost=-0.2 --demo-policy mvp --demo-episodes 400 \
